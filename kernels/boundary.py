@@ -1,0 +1,154 @@
+"""Boundaries: box/floor walls by ghost particles, and Akinci (2012) boundary volumes of solids.
+
+Walls are planes of the domain box. Each fluid particle j within h of a wall has a ghost, its
+mirror image across that wall, with the same mass, density and pressure and its normal
+velocity reversed (free slip) (Colagrossi & Landrini 2003). Near an edge or a corner the images
+across two and three walls are added too (the method of images for perpendicular planes);
+with single reflections only, a fluid touching several walls gained energy and blew up
+(measured: a box full of fluid with 5 cm/s random velocities reached 14 m/s in 0.35 s), while
+a fluid on the floor alone stayed stable. A particle near a wall therefore
+sees a full kernel: the first lattice layer, half a spacing from the wall, starts at exactly the
+interior density, and a particle pressed against the wall meets its own ghost, whose pressure
+pushes it back ever harder as it comes closer. The mirror of j is never closer to i than j
+itself, so the ghosts that matter are found among i's ordinary hash-grid neighbours: walls cost
+no extra particles and no extra query.
+
+We tried first a rest-density continuum behind each wall (closed-form integrals of the poly6
+kernel and spiky gradient over a half-space). It is exact at the start but gives no firm wall:
+as a particle nears the wall the continuum adds density only as fast as the fluid side loses it,
+so a resting column's bottom layer sinks onto the floor and rebounds, and a fluid at rest in a
+box boiled at ~2 m/s mean speed (measured). Ghosts fixed it.
+
+The paper's walls (position projection with restitution) stay as a backstop so that no particle
+ever leaves the box.
+"""
+
+import functools
+
+import warp as wp
+
+from .phase import FLUID, SOLID
+from .smoothing import w_poly6
+
+wp.set_module_options({"enable_backward": False})
+
+
+def wall_mode(walls: str) -> tuple[bool, bool]:
+    """(with walls, floor only) for ``[domain].walls``."""
+    return {"box": (True, False), "floor": (True, True), "none": (False, False)}[walls]
+
+
+@wp.func
+def near_wall_mask(x: wp.vec3, lower: wp.vec3, upper: wp.vec3, h: float, floor_only: int) -> int:
+    """Bit a set when x lies within h of a wall normal to axis a (the floor only, if asked)."""
+    mask = int(0)
+    for a in range(3):
+        near = x[a] - lower[a] < h
+        if floor_only == 0:
+            near = near or upper[a] - x[a] < h
+        elif a != 1:
+            near = False
+        if near:
+            mask = mask | (1 << a)
+    return mask
+
+
+@wp.func
+def near_wall_planes(x: wp.vec3, lower: wp.vec3, upper: wp.vec3, floor_only: int) -> wp.vec3:
+    """Coordinate of the nearer wall plane on each axis (the floor on y, if floor only)."""
+    planes = lower
+    if floor_only == 0:
+        for a in range(3):
+            if upper[a] - x[a] < x[a] - lower[a]:
+                planes[a] = upper[a]
+    return planes
+
+
+@wp.func
+def reflect_position(x: wp.vec3, mask: int, planes: wp.vec3) -> wp.vec3:
+    """Image of x across the wall planes of the axes in ``mask`` (1, 2 or 3 reflections)."""
+    g = x
+    for a in range(3):
+        if (mask >> a) & 1 == 1:
+            g[a] = 2.0 * planes[a] - x[a]
+    return g
+
+
+@wp.func
+def reflect_velocity(v: wp.vec3, mask: int) -> wp.vec3:
+    """Free-slip ghost velocity: components normal to the reflecting walls reversed."""
+    g = v
+    for a in range(3):
+        if (mask >> a) & 1 == 1:
+            g[a] = -v[a]
+    return g
+
+
+@functools.cache
+def collide_walls_kernel(floor_only: bool):
+    """Kernel projecting fluid particles back inside the domain and reflecting their normal
+    velocity with the restitution coefficient. ``floor_only`` keeps only the ``y = lower.y`` wall."""
+
+    @wp.kernel(module="unique")
+    def collide_walls(
+        # Model:
+        lower: wp.vec3,
+        upper: wp.vec3,
+        restitution: float,
+        # State in:
+        phase_in: wp.array(dtype=wp.int32),
+        # State in/out:
+        positions: wp.array(dtype=wp.vec3),
+        velocities: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        if phase_in[i] != FLUID:
+            return
+        x = positions[i]
+        v = velocities[i]
+        for k in range(3):
+            if wp.static(floor_only):
+                if k != 1:
+                    continue
+            if x[k] < lower[k]:
+                x[k] = lower[k]
+                if v[k] < 0.0:
+                    v[k] = -restitution * v[k]
+            if wp.static(not floor_only):
+                if x[k] > upper[k]:
+                    x[k] = upper[k]
+                    if v[k] > 0.0:
+                        v[k] = -restitution * v[k]
+        positions[i] = x
+        velocities[i] = v
+
+    return collide_walls
+
+
+@wp.kernel
+def compute_boundary_mass(
+    # Model:
+    grid: wp.uint64,
+    smoothing_length: float,
+    rest_density: float,
+    # State in:
+    positions_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    # State out:
+    boundary_mass_out: wp.array(dtype=float),
+):
+    """Akinci 2012: ``V_b = 1 / Σ_k W(r_bk)`` over solid neighbours (self included) and
+    ``Ψ_b = ρ0 V_b``: a sample in a dense patch contributes less, so uneven sampling still
+    gives the fluid a uniform wall."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if phase_in[i] != SOLID:
+        boundary_mass_out[i] = 0.0
+        return
+    x = positions_in[i]
+    h = smoothing_length
+    s = float(0.0)
+    for j in wp.hash_grid_query(grid, x, h):
+        if phase_in[j] == SOLID:
+            s += w_poly6(wp.length_sq(x - positions_in[j]), h)
+    boundary_mass_out[i] = rest_density / s

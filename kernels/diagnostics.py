@@ -1,0 +1,30 @@
+"""Blow-up detection: maximum fluid speed and a count of non-finite values."""
+
+import warp as wp
+
+from .phase import FLUID
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def check_fluid_state(
+    # State in:
+    phase_in: wp.array(dtype=wp.int32),
+    positions_in: wp.array(dtype=wp.vec3),
+    velocities_in: wp.array(dtype=wp.vec3),
+    density_in: wp.array(dtype=float),
+    # Out: [0] = max speed of the finite particles, [1] = number of non-finite particles.
+    speed_out: wp.array(dtype=float),
+    non_finite_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    if phase_in[i] != FLUID:
+        return
+    speed = wp.length(velocities_in[i])
+    size = wp.length(positions_in[i])
+    rho = density_in[i]
+    if wp.isfinite(speed) and wp.isfinite(size) and wp.isfinite(rho):
+        wp.atomic_max(speed_out, 0, speed)
+    else:
+        wp.atomic_add(non_finite_out, 0, 1)

@@ -1,0 +1,215 @@
+"""Forces on fluid particles, as accelerations (force density / ρ_i), paper §3.
+
+* pressure, symmetric form: ``a_p = -Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) ∇W_spiky(r_ij)``
+  (the paper's ``f_p`` divided by ρ_i; compressed particles repel, pairwise forces cancel);
+* viscosity: ``a_v = μ Σ_j m_j (v_j - v_i) / (ρ_i ρ_j) ∇²W_visc(r_ij)`` (the paper's ``f_v/ρ_i``);
+* gravity: ``a_g = g`` (the paper's ``f_g = ρ_i g`` divided by ρ_i);
+* walls: ghost particles, the mirror images of the fluid near each wall (boundary.py);
+* solids (Akinci et al. 2012): pressure mirrored onto the boundary sample,
+  ``a = -Σ_b Ψ_b (2 p_i/ρ_i²) ∇W_spiky``, and friction as viscosity against a solid at rest;
+* surface tension (colour field): ``n_i = Σ_j m_j/ρ_j ∇W_poly6``,
+  ``a_t = -σ ∇²c_i n_i / (|n_i| ρ_i)`` where ``|n_i| h`` exceeds the interior threshold.
+
+Velocity Verlet needs a' at the new positions, and viscosity depends on the new velocity,
+which is not known yet. We use the predicted velocity ``v + a dt`` (the usual practice named
+in ../shared/design/PHYSICS.md §2) inside the viscosity term.
+"""
+
+import functools
+
+import warp as wp
+
+from .boundary import near_wall_mask, near_wall_planes, reflect_position, reflect_velocity, wall_mode
+from .phase import FLUID, SOLID
+from .smoothing import grad_w_poly6, grad_w_spiky, lap_w_poly6, lap_w_viscosity
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def monaghan_pi(v_ij: wp.vec3, r_ij: wp.vec3, rho_i: float, rho_j: float, alpha: float,
+                sound_speed: float, h: float) -> float:
+    """Monaghan (1992) artificial viscosity Π_ij, added to p_i/ρ_i² + p_j/ρ_j².
+
+    ``Π = -α c ℓ μ / ρ̄`` with ``μ = ℓ v_ij·r_ij / (r² + 0.01 ℓ²)`` for approaching pairs
+    (v_ij·r_ij < 0), 0 otherwise; ℓ = h/2 is the smoothing length of a kernel with support h.
+    It damps the acoustic noise that weakly compressible SPH excites; the poly6 density and
+    spiky gradient of the paper are not a consistent pair, and without damping a fluid at rest
+    in a closed box gains energy (measured: 5 cm/s noise grew to 6 m/s within 0.85 s).
+    """
+    vr = wp.dot(v_ij, r_ij)
+    if vr >= 0.0:
+        return 0.0
+    ell = 0.5 * h
+    mu = ell * vr / (wp.dot(r_ij, r_ij) + 0.01 * ell * ell)
+    return -alpha * sound_speed * mu / (0.5 * (rho_i + rho_j))
+
+
+@functools.cache
+def fluid_forces_kernel(with_viscosity: bool, with_solids: bool, walls: str = "none",
+                        with_artificial_viscosity: bool = False):
+    """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
+    artificial viscosity) accelerations."""
+    with_walls, floor_only_flag = wall_mode(walls)
+    floor_only = 1 if floor_only_flag else 0
+
+    @wp.kernel(module="unique")
+    def compute_fluid_forces(
+        # Model:
+        grid: wp.uint64,
+        smoothing_length: float,
+        rest_density: float,
+        viscosity: float,
+        artificial_viscosity: float,
+        sound_speed: float,
+        boundary_viscosity: float,
+        gravity: wp.vec3,
+        dt: float,
+        mass: wp.array(dtype=float),
+        boundary_mass: wp.array(dtype=float),
+        domain_lower: wp.vec3,
+        domain_upper: wp.vec3,
+        # State in:
+        positions_in: wp.array(dtype=wp.vec3),
+        velocities_in: wp.array(dtype=wp.vec3),
+        accelerations_in: wp.array(dtype=wp.vec3),
+        phase_in: wp.array(dtype=wp.int32),
+        density_in: wp.array(dtype=float),
+        pressure_in: wp.array(dtype=float),
+        # State out:
+        accelerations_out: wp.array(dtype=wp.vec3),
+    ):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        if phase_in[i] != FLUID:
+            accelerations_out[i] = wp.vec3(0.0)
+            return
+        h = smoothing_length
+        h2 = h * h
+        x = positions_in[i]
+        rho_i = density_in[i]
+        p_term_i = pressure_in[i] / (rho_i * rho_i)
+        v_i = velocities_in[i] + accelerations_in[i] * dt
+        a = gravity
+        wall_mask = int(0)
+        planes = wp.vec3(0.0)
+        if wp.static(with_walls):
+            wall_mask = near_wall_mask(x, domain_lower, domain_upper, h, floor_only)
+            planes = near_wall_planes(x, domain_lower, domain_upper, floor_only)
+        for j in wp.hash_grid_query(grid, x, h):
+            phase_j = phase_in[j]
+            x_j = positions_in[j]
+            r = x - x_j
+            r2 = wp.dot(r, r)
+            if phase_j == FLUID:
+                rho_j = density_in[j]
+                pressure_coef = mass[j] * (p_term_i + pressure_in[j] / (rho_j * rho_j))
+                viscosity_coef = viscosity * mass[j] / (rho_i * rho_j)
+                v_j = velocities_in[j] + accelerations_in[j] * dt
+                if j != i and r2 < h2:
+                    if wp.static(with_artificial_viscosity):
+                        pressure_coef_ij = pressure_coef + mass[j] * monaghan_pi(
+                            v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h)
+                        a -= pressure_coef_ij * grad_w_spiky(r, h)
+                    else:
+                        a -= pressure_coef * grad_w_spiky(r, h)
+                    if wp.static(with_viscosity):
+                        a += (viscosity_coef * lap_w_viscosity(wp.sqrt(r2), h)) * (v_j - v_i)
+                if wp.static(with_walls):
+                    # Ghosts of j (i's own included) across every combination of near walls.
+                    for m in range(1, 8):
+                        if (m & wall_mask) == m:
+                            r_ghost = x - reflect_position(x_j, m, planes)
+                            r2_ghost = wp.dot(r_ghost, r_ghost)
+                            if r2_ghost < h2:
+                                coef = pressure_coef
+                                if wp.static(with_artificial_viscosity):
+                                    coef += mass[j] * monaghan_pi(
+                                        v_i - reflect_velocity(v_j, m), r_ghost, rho_i, rho_j,
+                                        artificial_viscosity, sound_speed, h)
+                                a -= coef * grad_w_spiky(r_ghost, h)
+                                if wp.static(with_viscosity):
+                                    lap = lap_w_viscosity(wp.sqrt(r2_ghost), h)
+                                    a += (viscosity_coef * lap) * (reflect_velocity(v_j, m) - v_i)
+            if wp.static(with_solids):
+                if phase_j == SOLID and r2 < h2:
+                    psi = boundary_mass[j]
+                    a -= (psi * 2.0 * p_term_i) * grad_w_spiky(r, h)
+                    lap = lap_w_viscosity(wp.sqrt(r2), h)
+                    a -= (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
+        accelerations_out[i] = a
+
+    return compute_fluid_forces
+
+
+@wp.kernel
+def add_surface_tension(
+    # Model:
+    grid: wp.uint64,
+    smoothing_length: float,
+    surface_tension: float,
+    normal_threshold: float,
+    mass: wp.array(dtype=float),
+    # State in:
+    positions_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    density_in: wp.array(dtype=float),
+    # State in/out: the surface-tension acceleration is added.
+    accelerations_out: wp.array(dtype=wp.vec3),
+):
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if phase_in[i] != FLUID:
+        return
+    h = smoothing_length
+    x = positions_in[i]
+    normal = wp.vec3(0.0)
+    laplacian = float(0.0)
+    for j in wp.hash_grid_query(grid, x, h):
+        if phase_in[j] != FLUID:
+            continue
+        r = x - positions_in[j]
+        volume = mass[j] / density_in[j]
+        normal += volume * grad_w_poly6(r, h)
+        laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
+    n_len = wp.length(normal)
+    if n_len >= normal_threshold and n_len > 0.0:
+        accelerations_out[i] = (
+            accelerations_out[i] - (surface_tension * laplacian / (n_len * density_in[i])) * normal
+        )
+
+
+@wp.kernel
+def compute_colour_field(
+    # Model:
+    grid: wp.uint64,
+    smoothing_length: float,
+    mass: wp.array(dtype=float),
+    # State in:
+    positions_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    density_in: wp.array(dtype=float),
+    # Out:
+    normal_out: wp.array(dtype=wp.vec3),
+    laplacian_out: wp.array(dtype=float),
+):
+    """Colour-field gradient n_i and Laplacian ∇²c_i of fluid particles (diagnostics, rendering)."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if phase_in[i] != FLUID:
+        normal_out[i] = wp.vec3(0.0)
+        laplacian_out[i] = 0.0
+        return
+    h = smoothing_length
+    x = positions_in[i]
+    normal = wp.vec3(0.0)
+    laplacian = float(0.0)
+    for j in wp.hash_grid_query(grid, x, h):
+        if phase_in[j] != FLUID:
+            continue
+        r = x - positions_in[j]
+        volume = mass[j] / density_in[j]
+        normal += volume * grad_w_poly6(r, h)
+        laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
+    normal_out[i] = normal
+    laplacian_out[i] = laplacian

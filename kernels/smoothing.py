@@ -1,0 +1,67 @@
+"""Smoothing kernels of Müller et al. 2003 (the seed paper §3), with support radius ``h``.
+
+Every function returns exactly zero for ``r >= h``; gradients return zero for ``r == 0``
+(coincident particles), never NaN. ``r = x_i - x_j`` throughout. The support tests are
+written ``not (r < h)`` so that a NaN distance also gives zero: a particle that has gone NaN
+does not poison its neighbours, and the blow-up check can name it.
+"""
+
+import math
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+PI = wp.constant(math.pi)
+
+
+@wp.func
+def w_poly6(r2: float, h: float) -> float:
+    """Poly6 kernel ``315/(64π h⁹) (h² - r²)³`` of the squared distance ``r2`` (paper eq. density)."""
+    h2 = h * h
+    if not (r2 < h2):
+        return 0.0
+    d = h2 - r2
+    return 315.0 / (64.0 * PI * wp.pow(h, 9.0)) * d * d * d
+
+
+@wp.func
+def grad_w_poly6(r: wp.vec3, h: float) -> wp.vec3:
+    """Poly6 gradient ``-945/(32π h⁹) (h² - r²)² r`` (colour-field normal, paper §3)."""
+    h2 = h * h
+    r2 = wp.dot(r, r)
+    if not (r2 < h2):
+        return wp.vec3(0.0)
+    d = h2 - r2
+    return (-945.0 / (32.0 * PI * wp.pow(h, 9.0)) * d * d) * r
+
+
+@wp.func
+def lap_w_poly6(r2: float, h: float) -> float:
+    """Poly6 Laplacian ``-945/(32π h⁹) (h² - r²)(3h² - 7r²)`` (colour-field curvature)."""
+    h2 = h * h
+    if not (r2 < h2):
+        return 0.0
+    return -945.0 / (32.0 * PI * wp.pow(h, 9.0)) * (h2 - r2) * (3.0 * h2 - 7.0 * r2)
+
+
+@wp.func
+def grad_w_spiky(r: wp.vec3, h: float) -> wp.vec3:
+    """Spiky gradient ``-45/(π h⁶) (h - |r|)² r̂``.
+
+    The paper writes ``(h - r)²/r`` for this term; the direction is ``r̂ = r/|r|``
+    (../shared/design/PHYSICS.md §2). Zero at ``r = 0`` so coincident particles get no NaN.
+    """
+    d = wp.length(r)
+    if not (d < h) or d <= 1.0e-12 * h:
+        return wp.vec3(0.0)
+    q = h - d
+    return (-45.0 / (PI * wp.pow(h, 6.0)) * q * q / d) * r
+
+
+@wp.func
+def lap_w_viscosity(d: float, h: float) -> float:
+    """Viscosity-kernel Laplacian ``45/(π h⁶) (h - |r|)`` (paper, viscosity force)."""
+    if not (d < h):
+        return 0.0
+    return 45.0 / (PI * wp.pow(h, 6.0)) * (h - d)

@@ -1,0 +1,35 @@
+"""The command line runs scenes end to end and writes complete frames."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+
+def _run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "warp_erosion.run", *args], capture_output=True,
+                          text=True, timeout=300, cwd=cwd)
+
+
+def test_default_scene_runs_and_writes_frames(tmp_path):
+    proc = _run("--frames", "2", "--output", str(tmp_path), "--device", "cpu", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    for word in ("particles", "steps", "wall time", "device", "output"):
+        assert word in out
+    frames = sorted(tmp_path.glob("*/frames/frame_*.npz"))
+    assert [f.name for f in frames] == ["frame_00001.npz", "frame_00002.npz"]
+    data = np.load(frames[-1])
+    assert data["positions"].shape[1] == 3 and np.all(np.isfinite(data["positions"]))
+    assert int(data["frame"]) == 2
+
+
+def test_plan_prints_passes_without_running(tmp_path):
+    proc = _run("scenes/dam_break.toml", "--plan", "--device", "cpu",
+                cwd=str(__import__("pathlib").Path(__file__).parent.parent))
+    assert proc.returncode == 0, proc.stderr
+    assert "[skip] surface_tension" in proc.stdout
+    assert "[run ] density_pressure" in proc.stdout
+    assert not list(tmp_path.iterdir())

@@ -1,0 +1,117 @@
+"""The step pipeline is assembled from the scene: only the passes a scene needs run."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from warp_erosion.config import load_scene_config
+from warp_erosion.scene import Scene, load_scene
+from warp_erosion.simulation import Simulation, SimulationBlowUp
+
+BASE = {
+    "simulation": {"fps": 50, "frames": 2},
+    "domain": {"lower": [0, 0, 0], "upper": [0.2, 0.2, 0.2], "walls": "box"},
+    "fluid": {"spacing": 0.02, "block": [{"lower": [0.04, 0.04, 0.04], "upper": [0.16, 0.12, 0.16]}]},
+}
+
+
+def _scene(**changes) -> Scene:
+    data = copy.deepcopy(BASE)
+    for key, value in changes.items():
+        section, name = key.split("__")
+        data[section][name] = value
+    return Scene(load_scene_config(data))
+
+
+def _launches_of_one_step(scene: Scene, device: str) -> dict[str, int]:
+    sim = Simulation(scene, device)
+    before = dict(sim.launch_counts)
+    sim.step()
+    return {k: v - before.get(k, 0) for k, v in sim.launch_counts.items() if v - before.get(k, 0)}
+
+
+def test_zero_surface_tension_launches_no_surface_tension_kernel(device):
+    with_st = _launches_of_one_step(_scene(fluid__surface_tension=0.07), device)
+    without = _launches_of_one_step(_scene(fluid__surface_tension=0.0), device)
+    assert with_st.pop("surface_tension") == 1
+    assert "surface_tension" not in without
+    assert with_st == without  # nothing else differs
+
+
+def test_no_walls_launches_no_wall_kernel(device):
+    walls = _launches_of_one_step(_scene(), device)
+    none = _launches_of_one_step(_scene(domain__walls="none"), device)
+    assert walls.pop("walls") == 1
+    assert "walls" not in none
+    assert walls == none
+
+
+def test_plan_lists_left_out_passes_with_reasons(device):
+    sim = Simulation(_scene(domain__walls="none"), device)
+    plan = {p.name: p for p in sim.plan()}
+    assert not plan["surface_tension"].enabled
+    assert "surface_tension = 0" in plan["surface_tension"].reason
+    assert not plan["walls"].enabled and "none" in plan["walls"].reason
+    assert not plan["boundary_volume"].enabled
+    assert plan["density_pressure"].enabled and plan["fluid_forces"].enabled
+    # Launches of a step equal the enabled step passes of the plan.
+    one = _launches_of_one_step(_scene(domain__walls="none"), device)
+    assert set(one) == {p.name for p in sim.plan() if p.stage == "step" and p.enabled}
+
+
+def test_blow_up_stops_with_step_time_and_particle(device):
+    sim = Simulation(_scene(), device)
+    v = sim.state.velocities.numpy()
+    v[7] = (np.nan, 0.0, 0.0)
+    sim.state.velocities.assign(v)
+    with pytest.raises(SimulationBlowUp) as info:
+        sim.advance_frame()
+    err = info.value
+    assert err.particle == 7 and err.quantity == "non-finite velocity"
+    assert err.step == 10  # the first check, after check_interval steps
+    assert "step 10" in str(err) and "particle 7" in str(err)
+
+
+def test_runaway_speed_is_a_blow_up(device):
+    sim = Simulation(_scene(simulation__max_speed=5.0), device)
+    v = sim.state.velocities.numpy()
+    v[3] = (50.0, 0.0, 0.0)
+    sim.state.velocities.assign(v)
+    with pytest.raises(SimulationBlowUp, match="speed") as info:
+        sim.run(frames=1)
+    assert info.value.particle == 3
+
+
+def test_run_by_seconds_and_frames(device):
+    sim = Simulation(_scene(), device)
+    sim.run(seconds=0.03)  # 1.5 frames at 50 fps → rounded up to 2
+    assert sim.frame == 2
+    assert sim.time == pytest.approx(0.04)
+    assert sim.step_count == 2 * sim.steps_per_frame
+    with pytest.raises(ValueError, match="frames or seconds"):
+        sim.run(frames=1, seconds=1.0)
+    with pytest.raises(ValueError, match="non-negative"):
+        sim.run(frames=-1)
+    assert sim.positions().shape == (sim.particle_count, 3)
+    assert sim.density().shape == (sim.particle_count,)
+
+
+def test_fixed_time_step_above_bound_warns_or_refuses(caplog):
+    scene = _scene(simulation__time_step=0.01)
+    with caplog.at_level("WARNING"):
+        Simulation(scene, "cpu")
+    assert "exceeds the stable bound" in caplog.text and "acoustic" in caplog.text
+    from warp_erosion.config import SceneError
+
+    with pytest.raises(SceneError, match="strict"):
+        Simulation(_scene(simulation__time_step=0.01, simulation__strict=True), "cpu")
+
+
+def test_builtin_scenes_load_and_step(device):
+    for name in ("drop", "dam_break"):
+        sim = Simulation(load_scene(name), device)
+        sim.step()
+        assert np.all(np.isfinite(sim.positions()))

@@ -1,0 +1,69 @@
+"""warp_erosion: point clouds eroded by an SPH fluid, on NVIDIA Warp (CPU and CUDA).
+
+The names a notebook needs::
+
+    import warp_erosion as we
+
+    scene = we.load_scene("dam_break")          # a TOML path, a built-in name, or a dict
+    sim = we.Simulation(scene, device="auto")   # CUDA when present, else CPU
+    sim.run(seconds=0.5)
+    x = sim.positions()                          # NumPy, metres
+
+Units are SI throughout: metres, seconds, kilograms, pascals.
+"""
+
+from .config import (
+    DomainConfig,
+    FluidBlock,
+    FluidConfig,
+    OutputConfig,
+    SceneConfig,
+    SceneError,
+    SimulationConfig,
+    load_scene_config,
+)
+from .mesh import BUILTIN_MESHES, MeshError, TriangleMesh, load_mesh
+from .sampling import (
+    SurfaceSamples,
+    VolumeSamples,
+    sample_surface,
+    sample_volume,
+    write_ply,
+)
+from .scene import Scene, load_scene
+from .simulation import Simulation, SimulationBlowUp
+from .state import FLUID, INACTIVE, SOLID, ParticleSet, ParticleState
+from .usd import UsdCacheWriter, read_usd_frames
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BUILTIN_MESHES",
+    "FLUID",
+    "INACTIVE",
+    "SOLID",
+    "DomainConfig",
+    "FluidBlock",
+    "FluidConfig",
+    "MeshError",
+    "OutputConfig",
+    "ParticleSet",
+    "ParticleState",
+    "Scene",
+    "SceneConfig",
+    "SceneError",
+    "Simulation",
+    "SimulationBlowUp",
+    "SimulationConfig",
+    "SurfaceSamples",
+    "TriangleMesh",
+    "UsdCacheWriter",
+    "VolumeSamples",
+    "load_mesh",
+    "load_scene",
+    "load_scene_config",
+    "read_usd_frames",
+    "sample_surface",
+    "sample_volume",
+    "write_ply",
+]

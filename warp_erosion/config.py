@@ -1,0 +1,366 @@
+"""Scene configuration: typed dataclasses and one generic TOML → dataclass converter.
+
+Every field carries its documentation, unit and limits in ``metadata`` (see :func:`param`), so
+the scene-file reference in docs/ is generated from this module and cannot drift from it.
+The converter rejects unknown keys with the full key path and a "did you mean", and every
+wrong type or out-of-range value gives one line naming the key, the value and what was
+expected (:class:`SceneError`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+Vec3 = tuple[float, float, float]
+
+
+class SceneError(ValueError):
+    """A scene file or scene object is invalid; the message names the key and the value."""
+
+
+def param(
+    default: Any = dataclasses.MISSING,
+    doc: str = "",
+    unit: str = "",
+    *,
+    gt=None,
+    ge=None,
+    le=None,
+    factory=None,
+) -> Any:
+    """A config field with its documentation, unit and numeric limits (``gt``, ``ge``, ``le``)."""
+    meta = {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "le": le}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+# --------------------------------------------------------------------------------------------
+# Schema
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class SimulationConfig:
+    """``[simulation]``: time stepping and global forces."""
+
+    frames: int = param(60, "Number of output frames to simulate.", "", gt=0)
+    fps: float = param(30.0, "Output frames per second of simulated time.", "1/s", gt=0)
+    time_step: float | Literal["auto"] = param(
+        "auto",
+        'Integration time step, or "auto" for the largest step the stability limits allow '
+        "(acoustic, viscous, surface tension; ../design PHYSICS §3) times `cfl`. A fixed step is "
+        "rounded down so that a whole number of steps fits in one frame.",
+        "s",
+        gt=0,
+    )
+    cfl: float = param(0.4, "Safety factor applied to the stability limits.", "", gt=0, le=1.0)
+    gravity: Vec3 = param((0.0, -9.81, 0.0), "Gravitational acceleration (Y is up).", "m/s²")
+    max_speed: float = param(
+        100.0, "A fluid particle faster than this stops the run as a blow-up.", "m/s", gt=0
+    )
+    strict: bool = param(
+        False, "Refuse (rather than warn about) a fixed time step above the stability bound."
+    )
+
+
+@dataclass
+class DomainConfig:
+    """``[domain]``: the simulation box and its walls."""
+
+    lower: Vec3 = param((0.0, 0.0, 0.0), "Lower corner of the domain box.", "m")
+    upper: Vec3 = param((1.0, 1.0, 1.0), "Upper corner of the domain box.", "m")
+    walls: Literal["box", "floor", "none"] = param(
+        "box",
+        "Which walls confine the fluid: all six faces of the box, only the floor "
+        "(y = lower.y), or none (no wall kernel is launched).",
+    )
+    restitution: float = param(
+        0.2, "Fraction of the normal velocity kept when a particle hits a wall.", "", ge=0, le=1
+    )
+
+
+@dataclass
+class FluidBlock:
+    """``[[fluid.block]]``: a region filled with fluid particles on a cubic lattice."""
+
+    shape: Literal["box", "sphere"] = param("box", "Shape of the region.")
+    lower: Vec3 | None = param(None, 'Lower corner (shape = "box").', "m")
+    upper: Vec3 | None = param(None, 'Upper corner (shape = "box").', "m")
+    center: Vec3 | None = param(None, 'Centre (shape = "sphere").', "m")
+    radius: float | None = param(None, 'Radius (shape = "sphere").', "m", gt=0)
+    velocity: Vec3 = param((0.0, 0.0, 0.0), "Initial velocity of every particle in the block.", "m/s")
+
+
+@dataclass
+class FluidConfig:
+    """``[fluid]``: the fluid material (one per scene) and where it starts."""
+
+    rest_density: float = param(1000.0, "Rest density ρ0.", "kg/m³", gt=0)
+    spacing: float = param(0.02, "Initial particle spacing of the fluid lattice.", "m", gt=0)
+    smoothing_ratio: float = param(
+        2.0, "Support radius h of the SPH kernels divided by the particle spacing.", "", gt=0
+    )
+    viscosity: float = param(0.05, "Dynamic viscosity μ (water: 1e-3).", "Pa·s", ge=0)
+    artificial_viscosity: float = param(
+        0.05,
+        "Monaghan (1992) artificial viscosity α, scaled by the sound speed; damps the acoustic "
+        "noise of weakly compressible SPH (0 compiles it out).",
+        "",
+        ge=0,
+    )
+    surface_tension: float = param(
+        0.0, "Surface-tension coefficient σ; 0 launches no surface-tension kernel.", "N/m", ge=0
+    )
+    surface_threshold: float = param(
+        0.5,
+        "Colour-field gradient |n|·h below which a particle counts as interior and gets no "
+        "surface tension (the paper's threshold, made dimensionless by h).",
+        "",
+        ge=0,
+    )
+    eos: Literal["tait", "ideal_gas"] = param(
+        "tait",
+        'Equation of state: "tait" p = B((ρ/ρ0)^7 - 1), B = ρ0 c²/7 (Becker & Teschner 2007), '
+        'or the paper\'s "ideal_gas" p = k(ρ - ρ0) - p0.',
+    )
+    sound_speed: float = param(
+        20.0,
+        "Numerical speed of sound c of the Tait EOS (c ≥ 10 v_max gives ~1% compression).",
+        "m/s",
+        gt=0,
+    )
+    stiffness: float = param(400.0, "Gas constant k of the ideal-gas EOS.", "m²/s²", gt=0)
+    rest_pressure: float = param(0.0, "Rest pressure p0 of the ideal-gas EOS.", "Pa")
+    clamp_negative_pressure: bool = param(
+        True, "Clamp p ≥ 0 against tensile instability (particle clumping at free surfaces)."
+    )
+    block: list[FluidBlock] = param(
+        doc="Regions filled with fluid at the start (`[[fluid.block]]` tables).", factory=list
+    )
+
+    @property
+    def smoothing_length(self) -> float:
+        """Support radius h [m] of every SPH kernel."""
+        return self.smoothing_ratio * self.spacing
+
+
+@dataclass
+class OutputConfig:
+    """``[output]``: what the run writes."""
+
+    directory: str = param("output", "Directory for every output file (relative to the working directory).")
+
+
+@dataclass
+class SceneConfig:
+    """A whole scene file."""
+
+    name: str = param("scene", "Name of the scene, used for output file names.")
+    simulation: SimulationConfig = param(doc="Time stepping.", factory=SimulationConfig)
+    domain: DomainConfig = param(doc="Domain box and walls.", factory=DomainConfig)
+    fluid: FluidConfig = param(doc="Fluid material and initial blocks.", factory=FluidConfig)
+    output: OutputConfig = param(doc="Output files.", factory=OutputConfig)
+
+
+# --------------------------------------------------------------------------------------------
+# Generic conversion
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt(value: Any) -> str:
+    return repr(value) if not isinstance(value, str) else f'"{value}"'
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if origin is Literal:
+        return "one of " + ", ".join(_fmt(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        return f"a list of {len(typing.get_args(tp))} numbers"
+    if origin is list:
+        return "a list of tables"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    return str(tp)
+
+
+def _convert(value: Any, tp: Any, path: str, meta: dict) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for option in typing.get_args(tp):
+            if option is type(None):
+                continue
+            try:
+                return _convert(value, option, path, meta)
+            except SceneError as exc:
+                errors.append(exc)
+        raise SceneError(f"{path} = {_fmt(value)}: expected {_type_name(tp)}")
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise SceneError(f"{path}: expected a table, got {_fmt(value)}")
+        return from_dict(tp, value, path)
+    if origin is list:
+        (item_tp,) = typing.get_args(tp)
+        if isinstance(value, dict):
+            value = [value]
+        if not isinstance(value, list):
+            raise SceneError(f"{path}: expected {_type_name(tp)}, got {_fmt(value)}")
+        return [_convert(v, item_tp, f"{path}[{k}]", meta) for k, v in enumerate(value)]
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            hint = ""
+            if isinstance(value, str):
+                close = difflib.get_close_matches(value, [str(c) for c in choices], n=1)
+                hint = f' (did you mean "{close[0]}"?)' if close else ""
+            raise SceneError(f"{path} = {_fmt(value)}: expected {_type_name(tp)}{hint}")
+        return value
+    if origin is tuple:
+        n = len(typing.get_args(tp))
+        if (
+            not isinstance(value, (list, tuple))
+            or len(value) != n
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        ):
+            raise SceneError(f"{path} = {_fmt(value)}: expected {_type_name(tp)}")
+        out = tuple(float(v) for v in value)
+        if not all(math.isfinite(v) for v in out):
+            raise SceneError(f"{path} = {_fmt(value)}: expected finite numbers")
+        return out
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SceneError(f"{path} = {_fmt(value)}: expected true or false")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SceneError(f"{path} = {_fmt(value)}: expected an integer")
+        _check_limits(value, path, meta)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(f"{path} = {_fmt(value)}: expected a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise SceneError(f"{path} = {_fmt(value)}: expected a finite number")
+        _check_limits(value, path, meta)
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(f"{path} = {_fmt(value)}: expected a string")
+        return value
+    raise TypeError(f"unsupported config type {tp!r} at {path}")  # a bug in the schema, not input
+
+
+def _check_limits(value: float, path: str, meta: dict) -> None:
+    gt, ge, le = meta.get("gt"), meta.get("ge"), meta.get("le")
+    if gt is not None and not value > gt:
+        raise SceneError(f"{path} = {_fmt(value)}: expected a value > {gt}")
+    if ge is not None and not value >= ge:
+        raise SceneError(f"{path} = {_fmt(value)}: expected a value ≥ {ge}")
+    if le is not None and not value <= le:
+        raise SceneError(f"{path} = {_fmt(value)}: expected a value ≤ {le}")
+
+
+def _key_path(parent: str, key: str, tp: Any) -> str:
+    """``[fluid].viscosity`` style paths; nested tables become ``[fluid.block][0]``."""
+    if not parent:
+        return f"[{key}]" if dataclasses.is_dataclass(tp) or typing.get_origin(tp) is list else key
+    if (
+        parent.startswith("[")
+        and parent.endswith("]")
+        and (dataclasses.is_dataclass(tp) or typing.get_origin(tp) is list)
+    ):
+        return f"{parent[:-1]}.{key}]"
+    return f"{parent}.{key}"
+
+
+def from_dict(cls: type, data: dict, path: str = "") -> Any:
+    """Build the dataclass ``cls`` from a TOML table, checking every key and value."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in fields:
+            close = difflib.get_close_matches(key, list(fields), n=1)
+            hint = f' (did you mean "{close[0]}"?)' if close else ""
+            where = _key_path(path, key, None)
+            valid = ", ".join(fields)
+            raise SceneError(f"{where}: unknown key{hint}; valid keys here: {valid}")
+    kwargs = {}
+    for name, f in fields.items():
+        if name in data:
+            kwargs[name] = _convert(
+                data[name], hints[name], _key_path(path, name, hints[name]), dict(f.metadata)
+            )
+    obj = cls(**kwargs)
+    check = getattr(obj, "_validate", None)
+    if check is not None:
+        check(path)
+    return obj
+
+
+def _validate_block(self: FluidBlock, path: str) -> None:
+    if self.shape == "box":
+        if self.lower is None or self.upper is None:
+            raise SceneError(f"{path}: a box block needs both `lower` and `upper`")
+        for axis, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
+            if not lo < hi:
+                raise SceneError(
+                    f"{path}.upper = {list(self.upper)}: must exceed lower = {list(self.lower)} "
+                    f"on every axis (axis {'xyz'[axis]})"
+                )
+    else:
+        if self.center is None or self.radius is None:
+            raise SceneError(f"{path}: a sphere block needs both `center` and `radius`")
+
+
+def _validate_domain(self: DomainConfig, path: str) -> None:
+    for axis, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
+        if not lo < hi:
+            raise SceneError(
+                f"{path}.upper = {list(self.upper)}: must exceed lower = {list(self.lower)} on "
+                f"every axis (axis {'xyz'[axis]})"
+            )
+
+
+FluidBlock._validate = _validate_block  # type: ignore[attr-defined]
+DomainConfig._validate = _validate_domain  # type: ignore[attr-defined]
+
+
+def load_scene_config(source: str | Path | dict) -> SceneConfig:
+    """Read and validate a scene from a TOML file path or an already-parsed dict."""
+    if isinstance(source, dict):
+        data = source
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise SceneError(f"scene file {str(path)!r} does not exist")
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{path}: not valid TOML: {exc}") from None
+        except UnicodeDecodeError:
+            raise SceneError(f"{path}: not a UTF-8 text file") from None
+    config = from_dict(SceneConfig, data)
+    if not config.fluid.block:
+        raise SceneError("[fluid.block]: the scene has no fluid; add at least one [[fluid.block]]")
+    return config

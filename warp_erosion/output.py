@@ -1,0 +1,69 @@
+"""Frame output: every file is written whole or not at all.
+
+Each frame goes to a temporary file in the same directory and is moved into place with
+``os.replace`` (atomic on POSIX and Windows), so an interrupted run — Ctrl-C, a blow-up, a kill —
+leaves only complete, readable files for the frames already done.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .state import FLUID, SOLID
+
+STATE_ARRAYS = (
+    "positions",
+    "velocities",
+    "density",
+    "pressure",
+    "mass",
+    "phase",
+    "ids",
+    "normals",
+    "object_id",
+)
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call ``write(file_object)`` on a temporary file, then move it to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+class NpzFrameWriter:
+    """Writes the full particle state of each frame to ``<directory>/frame_NNNNN.npz``.
+
+    The arrays are those of :data:`STATE_ARRAYS` plus ``time`` [s] and ``frame``; NumPy reads
+    them back with ``np.load``. Values are checked to be finite before anything is written.
+    """
+
+    def __init__(self, directory: str | Path):
+        self.directory = Path(directory)
+        self.files: list[Path] = []
+
+    def write(self, sim) -> Path:
+        data = sim.state.numpy(STATE_ARRAYS)
+        live = (data["phase"] == FLUID) | (data["phase"] == SOLID)
+        for name in ("positions", "velocities", "density", "pressure"):
+            if not np.all(np.isfinite(data[name][live])):
+                raise ValueError(f"refusing to write frame {sim.frame}: non-finite {name}")
+        path = self.directory / f"frame_{sim.frame:05d}.npz"
+        atomic_write(path, lambda f: np.savez(f, time=sim.time, frame=sim.frame, **data))
+        self.files.append(path)
+        return path
+
+    def close(self) -> None:
+        pass
