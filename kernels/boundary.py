@@ -131,19 +131,32 @@ def compute_boundary_mass(
     grid: wp.uint64,
     smoothing_length: float,
     rest_density: float,
+    akinci: wp.array(dtype=wp.int32),  # per object: 1 for a single sampled layer, 0 for a volume
+    mass: wp.array(dtype=float),
     # State in:
     positions_in: wp.array(dtype=wp.vec3),
     phase_in: wp.array(dtype=wp.int32),
+    object_id_in: wp.array(dtype=wp.int32),
     # State out:
     boundary_mass_out: wp.array(dtype=float),
 ):
-    """Akinci 2012: ``V_b = 1 / Σ_k W(r_bk)`` over solid neighbours (self included) and
-    ``Ψ_b = ρ0 V_b``: a sample in a dense patch contributes less, so uneven sampling still
-    gives the fluid a uniform wall."""
+    """Boundary mass Ψ_b that each solid sample lends the fluid's density and pressure.
+
+    A single layer of surface samples (``akinci = 1``) uses Akinci et al. 2012:
+    ``V_b = 1 / Σ_k W(r_bk)`` over solid neighbours (self included), ``Ψ_b = ρ0 V_b``: a sample in
+    a sparse patch stands for more wall, so one layer seals the fluid like a thick wall would.
+    A volume-sampled solid (``akinci = 0``) already has its layers beneath; Akinci's formula would
+    count the missing half-space above its outer layer as wall (measured: the first fluid layer
+    on a volume-sampled slab started 4.5% over ρ0 and boiled), so its samples lend the mass of
+    the fluid lattice they replace, ``Ψ_b = m_b``: the solid is frozen fluid.
+    """
     tid = wp.tid()
     i = wp.hash_grid_point_id(grid, tid)
     if phase_in[i] != SOLID:
         boundary_mass_out[i] = 0.0
+        return
+    if akinci[object_id_in[i]] == 0:
+        boundary_mass_out[i] = mass[i]
         return
     x = positions_in[i]
     h = smoothing_length

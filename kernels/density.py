@@ -91,7 +91,14 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, with_solids: bool, w
                             rho += mass[j] * w_poly6(wp.length_sq(x - ghost), h)
             if wp.static(with_solids):
                 if phase_j == SOLID:
-                    rho += boundary_mass[j] * w_poly6(wp.length_sq(x - positions_in[j]), h)
+                    x_j = positions_in[j]
+                    rho += boundary_mass[j] * w_poly6(wp.length_sq(x - x_j), h)
+                    if wp.static(with_walls):
+                        # Walls mirror the solid too, or a solid touching a wall leaks there.
+                        for m in range(1, 8):
+                            if (m & wall_mask) == m:
+                                ghost = reflect_position(x_j, m, planes)
+                                rho += boundary_mass[j] * w_poly6(wp.length_sq(x - ghost), h)
         p = float(0.0)
         if wp.static(is_tait):
             p = pressure_tait(rho, rest_density, eos_a)

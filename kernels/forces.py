@@ -27,8 +27,9 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
-def monaghan_pi(v_ij: wp.vec3, r_ij: wp.vec3, rho_i: float, rho_j: float, alpha: float,
-                sound_speed: float, h: float) -> float:
+def monaghan_pi(
+    v_ij: wp.vec3, r_ij: wp.vec3, rho_i: float, rho_j: float, alpha: float, sound_speed: float, h: float
+) -> float:
     """Monaghan (1992) artificial viscosity Π_ij, added to p_i/ρ_i² + p_j/ρ_j².
 
     ``Π = -α c ℓ μ / ρ̄`` with ``μ = ℓ v_ij·r_ij / (r² + 0.01 ℓ²)`` for approaching pairs
@@ -45,9 +46,39 @@ def monaghan_pi(v_ij: wp.vec3, r_ij: wp.vec3, rho_i: float, rho_j: float, alpha:
     return -alpha * sound_speed * mu / (0.5 * (rho_i + rho_j))
 
 
+@wp.func
+def solid_acceleration(
+    r: wp.vec3,
+    h: float,
+    psi: float,
+    p_term_i: float,
+    v_i: wp.vec3,
+    rho_i: float,
+    rest_density: float,
+    boundary_viscosity: float,
+    alpha: float,
+    sound_speed: float,
+    with_alpha: bool,
+) -> wp.vec3:
+    """Acceleration of a fluid particle from one solid sample (or its wall image) at -r.
+
+    Akinci 2012 with the pressure mirrored (p_b = p_i, ρ_b = ρ_i), friction as viscosity
+    against a solid at rest, and the artificial viscosity a fluid neighbour at rest would give.
+    """
+    r2 = wp.dot(r, r)
+    if not (r2 < h * h):
+        return wp.vec3(0.0)
+    coef = psi * 2.0 * p_term_i
+    if with_alpha:
+        coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
+    lap = lap_w_viscosity(wp.sqrt(r2), h)
+    return -coef * grad_w_spiky(r, h) - (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
+
+
 @functools.cache
-def fluid_forces_kernel(with_viscosity: bool, with_solids: bool, walls: str = "none",
-                        with_artificial_viscosity: bool = False):
+def fluid_forces_kernel(
+    with_viscosity: bool, with_solids: bool, walls: str = "none", with_artificial_viscosity: bool = False
+):
     """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
     artificial viscosity) accelerations."""
     with_walls, floor_only_flag = wall_mode(walls)
@@ -109,7 +140,8 @@ def fluid_forces_kernel(with_viscosity: bool, with_solids: bool, walls: str = "n
                 if j != i and r2 < h2:
                     if wp.static(with_artificial_viscosity):
                         pressure_coef_ij = pressure_coef + mass[j] * monaghan_pi(
-                            v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h)
+                            v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h
+                        )
                         a -= pressure_coef_ij * grad_w_spiky(r, h)
                     else:
                         a -= pressure_coef * grad_w_spiky(r, h)
@@ -125,18 +157,51 @@ def fluid_forces_kernel(with_viscosity: bool, with_solids: bool, walls: str = "n
                                 coef = pressure_coef
                                 if wp.static(with_artificial_viscosity):
                                     coef += mass[j] * monaghan_pi(
-                                        v_i - reflect_velocity(v_j, m), r_ghost, rho_i, rho_j,
-                                        artificial_viscosity, sound_speed, h)
+                                        v_i - reflect_velocity(v_j, m),
+                                        r_ghost,
+                                        rho_i,
+                                        rho_j,
+                                        artificial_viscosity,
+                                        sound_speed,
+                                        h,
+                                    )
                                 a -= coef * grad_w_spiky(r_ghost, h)
                                 if wp.static(with_viscosity):
                                     lap = lap_w_viscosity(wp.sqrt(r2_ghost), h)
                                     a += (viscosity_coef * lap) * (reflect_velocity(v_j, m) - v_i)
             if wp.static(with_solids):
-                if phase_j == SOLID and r2 < h2:
+                if phase_j == SOLID:
                     psi = boundary_mass[j]
-                    a -= (psi * 2.0 * p_term_i) * grad_w_spiky(r, h)
-                    lap = lap_w_viscosity(wp.sqrt(r2), h)
-                    a -= (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
+                    a += solid_acceleration(
+                        r,
+                        h,
+                        psi,
+                        p_term_i,
+                        v_i,
+                        rho_i,
+                        rest_density,
+                        boundary_viscosity,
+                        artificial_viscosity,
+                        sound_speed,
+                        wp.static(with_artificial_viscosity),
+                    )
+                    if wp.static(with_walls):
+                        for m in range(1, 8):
+                            if (m & wall_mask) == m:
+                                r_ghost = x - reflect_position(x_j, m, planes)
+                                a += solid_acceleration(
+                                    r_ghost,
+                                    h,
+                                    psi,
+                                    p_term_i,
+                                    v_i,
+                                    rho_i,
+                                    rest_density,
+                                    boundary_viscosity,
+                                    artificial_viscosity,
+                                    sound_speed,
+                                    wp.static(with_artificial_viscosity),
+                                )
         accelerations_out[i] = a
 
     return compute_fluid_forces

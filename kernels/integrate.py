@@ -1,31 +1,47 @@
 """Velocity Verlet, exactly as the paper writes it (§3, Swope et al. 1982).
 
-1. ``x' = x + v dt + a dt²/2``            (:func:`integrate_positions`)
+1. ``x' = x + v dt + a dt²/2``            (:func:`integrate_positions_kernel`)
 2. rebuild neighbours, compute ``a'`` at ``x'``  (density and force kernels)
 3. ``v' = v + (a + a') dt / 2``; ``a ← a'``   (:func:`integrate_velocities`)
+
+With XSPH (Monaghan 1989) the positions move with the smoothed velocity
+``v̂ = v + ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij`` in step 1; the velocities themselves are not changed.
 """
+
+import functools
 
 import warp as wp
 
 from .phase import FLUID
+from .smoothing import w_poly6
 
 wp.set_module_options({"enable_backward": False})
 
 
-@wp.kernel
-def integrate_positions(
-    dt: float,
-    # State in:
-    phase_in: wp.array(dtype=wp.int32),
-    velocities_in: wp.array(dtype=wp.vec3),
-    accelerations_in: wp.array(dtype=wp.vec3),
-    # State in/out:
-    positions: wp.array(dtype=wp.vec3),
-):
-    i = wp.tid()
-    if phase_in[i] != FLUID:
-        return
-    positions[i] = positions[i] + velocities_in[i] * dt + accelerations_in[i] * (0.5 * dt * dt)
+@functools.cache
+def integrate_positions_kernel(with_xsph: bool):
+    """Step 1 of Velocity Verlet; with ``with_xsph`` the XSPH correction is added to v."""
+
+    @wp.kernel(module="unique")
+    def integrate_positions(
+        dt: float,
+        # State in:
+        phase_in: wp.array(dtype=wp.int32),
+        velocities_in: wp.array(dtype=wp.vec3),
+        accelerations_in: wp.array(dtype=wp.vec3),
+        xsph_velocity_in: wp.array(dtype=wp.vec3),
+        # State in/out:
+        positions: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        if phase_in[i] != FLUID:
+            return
+        v = velocities_in[i]
+        if wp.static(with_xsph):
+            v = v + xsph_velocity_in[i]
+        positions[i] = positions[i] + v * dt + accelerations_in[i] * (0.5 * dt * dt)
+
+    return integrate_positions
 
 
 @wp.kernel
@@ -44,3 +60,35 @@ def integrate_velocities(
     a_new = accelerations_new[i]
     velocities[i] = velocities[i] + (accelerations[i] + a_new) * (0.5 * dt)
     accelerations[i] = a_new
+
+
+@wp.kernel
+def compute_xsph_velocity(
+    # Model:
+    grid: wp.uint64,
+    smoothing_length: float,
+    epsilon: float,
+    mass: wp.array(dtype=float),
+    # State in:
+    positions_in: wp.array(dtype=wp.vec3),
+    velocities_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    density_in: wp.array(dtype=float),
+    # Out:
+    xsph_velocity_out: wp.array(dtype=wp.vec3),
+):
+    """XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""
+    tid = wp.tid()
+    i = wp.hash_grid_point_id(grid, tid)
+    if phase_in[i] != FLUID:
+        return
+    h = smoothing_length
+    x = positions_in[i]
+    v_i = velocities_in[i]
+    rho_i = density_in[i]
+    dv = wp.vec3(0.0)
+    for j in wp.hash_grid_query(grid, x, h):
+        if j != i and phase_in[j] == FLUID:
+            w = w_poly6(wp.length_sq(x - positions_in[j]), h)
+            dv += (mass[j] / (0.5 * (rho_i + density_in[j])) * w) * (velocities_in[j] - v_i)
+    xsph_velocity_out[i] = epsilon * dv

@@ -56,3 +56,24 @@ def list_neighbours(
                 neighbours_out[i, n] = j
             n += 1
     counts_out[i] = n
+
+
+@wp.kernel
+def mark_near(
+    # Model: a hash grid over `others`.
+    grid: wp.uint64,
+    radius: float,
+    others: wp.array(dtype=wp.vec3),
+    # In:
+    points: wp.array(dtype=wp.vec3),
+    # Out: 1 where some point of `others` lies within `radius`.
+    near_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    x = points[i]
+    r2 = radius * radius
+    near = int(0)
+    for j in wp.hash_grid_query(grid, x, radius):
+        if wp.length_sq(others[j] - x) < r2:
+            near = 1
+    near_out[i] = near

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import warp as wp
+
 from warp_erosion.kernels import boundary as k_boundary
 from warp_erosion.kernels import density as k_density
 from warp_erosion.kernels import forces as k_forces
@@ -13,16 +14,14 @@ from warp_erosion.kernels import neighbours as k_neighbours
 class Particles:
     """Device arrays for a particle set, with a hash grid of cell size h built over them."""
 
-    def __init__(self, positions, h, device, *, mass=None, phase=None, velocities=None,
-                 grid_dim=16):
+    def __init__(self, positions, h, device, *, mass=None, phase=None, velocities=None, grid_dim=16):
         n = len(positions)
         self.n, self.h, self.device = n, h, device
-        self.x = wp.array(np.asarray(positions, np.float32).reshape(n, 3), dtype=wp.vec3,
-                          device=device)
-        self.mass = wp.array(np.ones(n) if mass is None else np.asarray(mass), dtype=float,
-                             device=device)
-        self.phase = wp.array(np.zeros(n) if phase is None else np.asarray(phase), dtype=wp.int32,
-                              device=device)
+        self.x = wp.array(np.asarray(positions, np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
+        self.mass = wp.array(np.ones(n) if mass is None else np.asarray(mass), dtype=float, device=device)
+        self.phase = wp.array(
+            np.zeros(n) if phase is None else np.asarray(phase), dtype=wp.int32, device=device
+        )
         v = np.zeros((n, 3)) if velocities is None else np.asarray(velocities)
         self.v = wp.array(v.astype(np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
         self.boundary_mass = wp.zeros(n, dtype=float, device=device)
@@ -33,28 +32,57 @@ class Particles:
 
     def neighbour_counts(self) -> np.ndarray:
         out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        wp.launch(k_neighbours.count_neighbours, self.n, [self.grid.id, self.h, self.x, out],
-                  device=self.device)
+        wp.launch(
+            k_neighbours.count_neighbours, self.n, [self.grid.id, self.h, self.x, out], device=self.device
+        )
         return out.numpy()
 
     def neighbour_lists(self, capacity=256) -> list[np.ndarray]:
         rows = wp.full((self.n, capacity), -1, dtype=wp.int32, device=self.device)
         counts = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        wp.launch(k_neighbours.list_neighbours, self.n, [self.grid.id, self.h, self.x, rows,
-                                                         counts], device=self.device)
+        wp.launch(
+            k_neighbours.list_neighbours,
+            self.n,
+            [self.grid.id, self.h, self.x, rows, counts],
+            device=self.device,
+        )
         r, c = rows.numpy(), counts.numpy()
         assert c.max(initial=0) <= capacity
         return [np.sort(r[i, : c[i]]) for i in range(self.n)]
 
     def boundary_volume_mass(self, rest_density: float) -> np.ndarray:
-        wp.launch(k_boundary.compute_boundary_mass, self.n,
-                  [self.grid.id, self.h, rest_density, self.x, self.phase, self.boundary_mass],
-                  device=self.device)
+        akinci = wp.array([1], dtype=wp.int32, device=self.device)  # Akinci's formula
+        object_id = wp.zeros(self.n, dtype=wp.int32, device=self.device)
+        wp.launch(
+            k_boundary.compute_boundary_mass,
+            self.n,
+            [
+                self.grid.id,
+                self.h,
+                rest_density,
+                akinci,
+                self.mass,
+                self.x,
+                self.phase,
+                object_id,
+                self.boundary_mass,
+            ],
+            device=self.device,
+        )
         return self.boundary_mass.numpy()
 
-    def density_pressure(self, *, eos="tait", rest_density=1000.0, sound_speed=10.0,
-                         stiffness=100.0, rest_pressure=0.0, clamp=False, solids=False,
-                         walls="none"):
+    def density_pressure(
+        self,
+        *,
+        eos="tait",
+        rest_density=1000.0,
+        sound_speed=10.0,
+        stiffness=100.0,
+        rest_pressure=0.0,
+        clamp=False,
+        solids=False,
+        walls="none",
+    ):
         kernel = k_density.density_pressure_kernel(eos, clamp, solids, walls)
         if eos == "tait":
             a, b = rest_density * sound_speed**2 / 7.0, 0.0
@@ -62,9 +90,26 @@ class Particles:
             a, b = stiffness, rest_pressure
         rho = wp.zeros(self.n, dtype=float, device=self.device)
         p = wp.zeros(self.n, dtype=float, device=self.device)
-        wp.launch(kernel, self.n, [self.grid.id, self.h, rest_density, a, b, self.mass,
-                                   self.boundary_mass, self.lower, self.upper, self.x,
-                                   self.phase, rho, p], device=self.device)
+        wp.launch(
+            kernel,
+            self.n,
+            [
+                self.grid.id,
+                self.h,
+                rest_density,
+                a,
+                b,
+                self.mass,
+                self.boundary_mass,
+                self.lower,
+                self.upper,
+                self.x,
+                self.phase,
+                rho,
+                p,
+            ],
+            device=self.device,
+        )
         self.rho, self.p = rho, p
         return rho.numpy(), p.numpy()
 
@@ -72,28 +117,76 @@ class Particles:
         self.rho = wp.array(np.asarray(rho, np.float32), dtype=float, device=self.device)
         self.p = wp.array(np.asarray(p, np.float32), dtype=float, device=self.device)
 
-    def accelerations(self, *, viscosity=0.0, gravity=(0.0, 0.0, 0.0), rest_density=1000.0,
-                      boundary_viscosity=0.0, solids=False, walls="none", surface_tension=0.0,
-                      threshold=0.0, artificial_viscosity=0.0, sound_speed=10.0) -> np.ndarray:
-        kernel = k_forces.fluid_forces_kernel(viscosity > 0.0, solids, walls,
-                                              artificial_viscosity > 0.0)
+    def accelerations(
+        self,
+        *,
+        viscosity=0.0,
+        gravity=(0.0, 0.0, 0.0),
+        rest_density=1000.0,
+        boundary_viscosity=0.0,
+        solids=False,
+        walls="none",
+        surface_tension=0.0,
+        threshold=0.0,
+        artificial_viscosity=0.0,
+        sound_speed=10.0,
+    ) -> np.ndarray:
+        kernel = k_forces.fluid_forces_kernel(viscosity > 0.0, solids, walls, artificial_viscosity > 0.0)
         a_in = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
-        wp.launch(kernel, self.n, [self.grid.id, self.h, rest_density, viscosity,
-                                   artificial_viscosity, sound_speed,
-                                   boundary_viscosity, wp.vec3(*gravity), 0.0, self.mass,
-                                   self.boundary_mass, self.lower, self.upper, self.x, self.v,
-                                   a_in, self.phase, self.rho, self.p, out], device=self.device)
+        wp.launch(
+            kernel,
+            self.n,
+            [
+                self.grid.id,
+                self.h,
+                rest_density,
+                viscosity,
+                artificial_viscosity,
+                sound_speed,
+                boundary_viscosity,
+                wp.vec3(*gravity),
+                0.0,
+                self.mass,
+                self.boundary_mass,
+                self.lower,
+                self.upper,
+                self.x,
+                self.v,
+                a_in,
+                self.phase,
+                self.rho,
+                self.p,
+                out,
+            ],
+            device=self.device,
+        )
         if surface_tension > 0.0:
-            wp.launch(k_forces.add_surface_tension, self.n,
-                      [self.grid.id, self.h, surface_tension, threshold, self.mass, self.x,
-                       self.phase, self.rho, out], device=self.device)
+            wp.launch(
+                k_forces.add_surface_tension,
+                self.n,
+                [
+                    self.grid.id,
+                    self.h,
+                    surface_tension,
+                    threshold,
+                    self.mass,
+                    self.x,
+                    self.phase,
+                    self.rho,
+                    out,
+                ],
+                device=self.device,
+            )
         return out.numpy()
 
     def colour_field(self):
         n_out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         lap = wp.zeros(self.n, dtype=float, device=self.device)
-        wp.launch(k_forces.compute_colour_field, self.n,
-                  [self.grid.id, self.h, self.mass, self.x, self.phase, self.rho, n_out, lap],
-                  device=self.device)
+        wp.launch(
+            k_forces.compute_colour_field,
+            self.n,
+            [self.grid.id, self.h, self.mass, self.x, self.phase, self.rho, n_out, lap],
+            device=self.device,
+        )
         return n_out.numpy(), lap.numpy()

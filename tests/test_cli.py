@@ -9,8 +9,13 @@ import numpy as np
 
 
 def _run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "warp_erosion.run", *args], capture_output=True,
-                          text=True, timeout=300, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "warp_erosion.run", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
 
 
 def test_default_scene_runs_and_writes_frames(tmp_path):
@@ -20,15 +25,28 @@ def test_default_scene_runs_and_writes_frames(tmp_path):
     for word in ("particles", "steps", "wall time", "device", "output"):
         assert word in out
     frames = sorted(tmp_path.glob("*/frames/frame_*.npz"))
-    assert [f.name for f in frames] == ["frame_00001.npz", "frame_00002.npz"]
+    # Frame 0 is the initial state.
+    assert [f.name for f in frames] == ["frame_00000.npz", "frame_00001.npz", "frame_00002.npz"]
     data = np.load(frames[-1])
     assert data["positions"].shape[1] == 3 and np.all(np.isfinite(data["positions"]))
     assert int(data["frame"]) == 2
+    # The default scene erodes the bunny and writes a USD cache with fluid and solid points.
+    from warp_erosion.usd import read_usd_frames
+
+    usd = read_usd_frames(next(tmp_path.glob("*/*.usdc")))
+    assert sorted(usd) == [0, 1, 2]
+    assert set(usd[2]) >= {"fluid", "solid"}
+    np.testing.assert_array_equal(usd[2]["fluid"]["ids"], data["ids"][data["phase"] == 0])
 
 
 def test_plan_prints_passes_without_running(tmp_path):
-    proc = _run("scenes/dam_break.toml", "--plan", "--device", "cpu",
-                cwd=str(__import__("pathlib").Path(__file__).parent.parent))
+    proc = _run(
+        "scenes/dam_break.toml",
+        "--plan",
+        "--device",
+        "cpu",
+        cwd=str(__import__("pathlib").Path(__file__).parent.parent),
+    )
     assert proc.returncode == 0, proc.stderr
     assert "[skip] surface_tension" in proc.stdout
     assert "[run ] density_pressure" in proc.stdout

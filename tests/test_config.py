@@ -27,17 +27,35 @@ def _error(data) -> str:
         ({"fluid": {**BLOCK, "viscosity": -1.0}}, "[fluid].viscosity = -1.0: expected a value ≥ 0"),
         ({"fluid": {**BLOCK, "spacing": 0}}, "[fluid].spacing = 0.0: expected a value > 0"),
         ({"fluid": {**BLOCK, "spacing": "fine"}}, '[fluid].spacing = "fine": expected a number'),
-        ({"fluid": {**BLOCK, "eos": "tiat"}}, '[fluid].eos = "tiat": expected one of "tait", "ideal_gas" (did you mean "tait"?)'),
+        (
+            {"fluid": {**BLOCK, "eos": "tiat"}},
+            '[fluid].eos = "tiat": expected one of "tait", "ideal_gas" (did you mean "tait"?)',
+        ),
         ({"fluid": BLOCK, "simulation": {"frames": 2.5}}, "[simulation].frames = 2.5: expected an integer"),
         ({"fluid": BLOCK, "simulation": {"frames": 0}}, "[simulation].frames = 0: expected a value > 0"),
-        ({"fluid": BLOCK, "simulation": {"gravity": [0, -9.8]}}, "[simulation].gravity = [0, -9.8]: expected a list of 3 numbers"),
-        ({"fluid": BLOCK, "domain": {"lower": [0, 1, 0], "upper": [1, 1, 1]}}, "[domain].upper = [1.0, 1.0, 1.0]: must exceed lower"),
+        (
+            {"fluid": BLOCK, "simulation": {"gravity": [0, -9.8]}},
+            "[simulation].gravity = [0, -9.8]: expected a list of 3 numbers",
+        ),
+        (
+            {"fluid": BLOCK, "domain": {"lower": [0, 1, 0], "upper": [1, 1, 1]}},
+            "[domain].upper = [1.0, 1.0, 1.0]: must exceed lower",
+        ),
         ({"fluid": {"block": [{"lower": [0, 0, 0], "upper": [1, -1, 1]}]}}, "[fluid.block][0].upper"),
-        ({"fluid": {"block": [{"shape": "sphere", "center": [0.5, 0.5, 0.5]}]}}, "[fluid.block][0]: a sphere block needs both"),
+        (
+            {"fluid": {"block": [{"shape": "sphere", "center": [0.5, 0.5, 0.5]}]}},
+            "[fluid.block][0]: a sphere block needs both",
+        ),
         ({"fluid": {"block": [{"lower": [0, 0, 0], "upper": [0.001, 0.001, 0.001]}]}}, "holds no particle"),
         ({"fluid": {}}, "the scene has no fluid"),
-        ({"fluid": {"block": [{"lower": [0.9, 0.9, 0.9], "upper": [1.2, 1.0, 1.0]}]}}, "lie outside the domain"),
-        ({"fluid": BLOCK, "simulation": {"time_step": "aut"}}, '[simulation].time_step = "aut": expected a number or one of "auto"'),
+        (
+            {"fluid": {"block": [{"lower": [0.9, 0.9, 0.9], "upper": [1.2, 1.0, 1.0]}]}},
+            "lie outside the domain",
+        ),
+        (
+            {"fluid": BLOCK, "simulation": {"time_step": "aut"}},
+            '[simulation].time_step = "aut": expected a number or one of "auto"',
+        ),
     ],
 )
 def test_bad_scene_gives_one_clear_line(data, expected):
@@ -55,10 +73,16 @@ def test_defaults_are_a_valid_scene():
 def test_cli_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[fluid]\nviscosty = 1\n")
-    for args in ([str(bad)], [str(tmp_path / "missing.toml")], ["no_such_scene"],
-                 ["drop", "--frames", "0"], ["drop", "--device", "gpu"]):
-        proc = subprocess.run([sys.executable, "-m", "warp_erosion.run", *args],
-                              capture_output=True, text=True, timeout=120)
+    for args in (
+        [str(bad)],
+        [str(tmp_path / "missing.toml")],
+        ["no_such_scene"],
+        ["drop", "--frames", "0"],
+        ["drop", "--device", "gpu"],
+    ):
+        proc = subprocess.run(
+            [sys.executable, "-m", "warp_erosion.run", *args], capture_output=True, text=True, timeout=120
+        )
         assert proc.returncode == 2, (args, proc.stderr)
         lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
         assert len(lines) == 1, proc.stderr

@@ -65,8 +65,9 @@ def test_kernel_normalises_inside_a_lattice(device, ratio):
 
 
 def test_calibrated_mass_gives_rest_density_in_the_interior(device):
-    scene = _box_scene(upper=(0.3, 0.3, 0.3), block=((0.0, 0.0, 0.0), (0.3, 0.3, 0.3)),
-                       gravity=(0.0, 0.0, 0.0))
+    scene = _box_scene(
+        upper=(0.3, 0.3, 0.3), block=((0.0, 0.0, 0.0), (0.3, 0.3, 0.3)), gravity=(0.0, 0.0, 0.0)
+    )
     sim = Simulation(scene, device)
     # With wall ghosts every particle, at the walls and in the corners too, starts at ρ0.
     np.testing.assert_allclose(sim.density(), 1000.0, rtol=2e-5)
@@ -76,8 +77,12 @@ def test_free_fall_follows_velocity_verlet_exactly(device):
     cfg = SceneConfig(
         simulation=SimulationConfig(fps=10.0, time_step=0.01, gravity=(0.3, -9.81, 0.0)),
         domain=DomainConfig(lower=(-10.0, -10.0, -10.0), upper=(10.0, 10.0, 10.0), walls="none"),
-        fluid=FluidConfig(spacing=0.05, block=[FluidBlock(shape="sphere", center=(0.0, 0.0, 0.0),
-                                                          radius=0.01, velocity=(1.0, 2.0, -0.5))]),
+        fluid=FluidConfig(
+            spacing=0.05,
+            block=[
+                FluidBlock(shape="sphere", center=(0.0, 0.0, 0.0), radius=0.01, velocity=(1.0, 2.0, -0.5))
+            ],
+        ),
     )
     sim = Simulation(Scene(cfg), device)
     assert sim.particle_count == 1
@@ -86,16 +91,14 @@ def test_free_fall_follows_velocity_verlet_exactly(device):
     x = sim.positions()[0]
     expected = np.array([1.0, 2.0, -0.5]) * t + 0.5 * np.array([0.3, -9.81, 0.0]) * t * t
     np.testing.assert_allclose(x, expected, atol=2e-6)
-    np.testing.assert_allclose(sim.velocities()[0], [1.0 + 0.3 * t, 2.0 - 9.81 * t, -0.5],
-                               atol=2e-6)
+    np.testing.assert_allclose(sim.velocities()[0], [1.0 + 0.3 * t, 2.0 - 9.81 * t, -0.5], atol=2e-6)
 
 
 def _box_scene(upper, block, gravity=(0.0, -9.81, 0.0), spacing=0.02, **fluid) -> Scene:
     cfg = SceneConfig(
         simulation=SimulationConfig(fps=20.0, gravity=gravity),
         domain=DomainConfig(lower=(0.0, 0.0, 0.0), upper=upper, walls="box"),
-        fluid=FluidConfig(spacing=spacing, block=[FluidBlock(lower=block[0], upper=block[1])],
-                          **fluid),
+        fluid=FluidConfig(spacing=spacing, block=[FluidBlock(lower=block[0], upper=block[1])], **fluid),
     )
     return Scene(cfg)
 

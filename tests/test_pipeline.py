@@ -86,11 +86,11 @@ def test_runaway_speed_is_a_blow_up(device):
 
 
 def test_run_by_seconds_and_frames(device):
-    sim = Simulation(_scene(), device)
+    sim = Simulation(_scene(simulation__time_step=0.0005), device)
     sim.run(seconds=0.03)  # 1.5 frames at 50 fps → rounded up to 2
     assert sim.frame == 2
     assert sim.time == pytest.approx(0.04)
-    assert sim.step_count == 2 * sim.steps_per_frame
+    assert sim.step_count == 2 * 40  # 0.02 s frames of 0.0005 s steps
     with pytest.raises(ValueError, match="frames or seconds"):
         sim.run(frames=1, seconds=1.0)
     with pytest.raises(ValueError, match="non-negative"):
@@ -115,3 +115,15 @@ def test_builtin_scenes_load_and_step(device):
         sim = Simulation(load_scene(name), device)
         sim.step()
         assert np.all(np.isfinite(sim.positions()))
+
+
+def test_adaptive_time_step_follows_the_flow(device):
+    sim = Simulation(_scene(), device)
+    assert sim.adaptive and sim.dt_limit == "acoustic"
+    first = sim.dt
+    sim.run(frames=3)
+    # The first frame assumes the fastest fall the domain allows; later frames use the
+    # measured maximum speed, which is lower here, so the step may only grow.
+    assert sim.dt >= first
+    assert sim.dt <= sim.dt_bound * (1 + 1e-9)
+    assert sim.dt * sim.steps_per_frame == pytest.approx(sim.frame_dt)

@@ -271,14 +271,15 @@ def test_volume_estimate_of_the_bunny_is_within_two_percent(device, bunny):
 
 def test_volume_samples_are_exactly_the_lattice_nodes_inside(device):
     # A convex icosphere: a node is inside iff it is behind every face plane. The lattice is the one
-    # sample_volume_points documents: floor(extent / spacing) + 1 nodes per axis, centred on the box.
+    # sample_volume_points documents: ceil(extent / spacing) nodes per axis (one per covering cell),
+    # centred on the box.
     shape = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
     sphere = TriangleMesh(shape.vertices, shape.faces, name="icosphere2")
     spacing = 0.1
     points = sample_volume(sphere, spacing, device=device).points.astype(np.float64)
 
     lo, hi = sphere.bounds
-    dims = np.floor((hi - lo) / spacing).astype(int) + 1
+    dims = np.maximum(np.ceil((hi - lo) / spacing - 1e-9).astype(int), 1)
     origin = 0.5 * (lo + hi) - 0.5 * (dims - 1) * spacing
     index = np.stack(np.meshgrid(*(np.arange(d) for d in dims), indexing="ij"), axis=-1).reshape(-1, 3)
     nodes = origin + spacing * index

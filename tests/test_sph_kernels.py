@@ -64,8 +64,9 @@ def test_hash_grid_negative_coordinates_match_brute_force(device):
 def test_density_and_pressure_match_reference(device, eos, clamp):
     x, m = awkward_cloud()
     p = Particles(x, H, device, mass=m)
-    rho, pressure = p.density_pressure(eos=eos, clamp=clamp, rest_density=1.0, sound_speed=3.0,
-                                       stiffness=9.0, rest_pressure=0.5)
+    rho, pressure = p.density_pressure(
+        eos=eos, clamp=clamp, rest_density=1.0, sound_speed=3.0, stiffness=9.0, rest_pressure=0.5
+    )
     rho_ref = ref.density(x, m, H)
     if eos == "tait":
         p_ref = ref.pressure_tait(rho_ref, 1.0, 3.0, clamp_negative=clamp)

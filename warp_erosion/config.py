@@ -140,6 +140,14 @@ class FluidConfig:
     )
     stiffness: float = param(400.0, "Gas constant k of the ideal-gas EOS.", "m²/s²", gt=0)
     rest_pressure: float = param(0.0, "Rest pressure p0 of the ideal-gas EOS.", "Pa")
+    xsph: float = param(
+        0.0,
+        "XSPH velocity smoothing ε (Monaghan 1989): particles move with v + ε Σ m_j/ρ̄ (v_j - v_i) W; "
+        "0.01–0.5 calms water-like fluids.",
+        "",
+        ge=0,
+        le=1,
+    )
     clamp_negative_pressure: bool = param(
         True, "Clamp p ≥ 0 against tensile instability (particle clumping at free surfaces)."
     )
@@ -154,10 +162,57 @@ class FluidConfig:
 
 
 @dataclass
+class SolidConfig:
+    """``[[solid]]``: an object sampled into solid particles, optionally erodible."""
+
+    mesh: str = param(
+        "",
+        "Built-in mesh name (bunny, sphere, box, torus) or a mesh file (OBJ, STL, PLY, GLB, "
+        "USD; `file.usd:/prim/path` picks one prim).",
+    )
+    name: str = param("", "Name of the object in outputs (default: the mesh name).")
+    scale: float | Vec3 = param(1.0, "Uniform or per-axis scale, applied first.", "")
+    rotation: Vec3 = param((0.0, 0.0, 0.0), "Euler XYZ rotation, applied after scaling.", "degrees")
+    translation: Vec3 = param((0.0, 0.0, 0.0), "Translation, applied last.", "m")
+    sampling: Literal["volume", "surface"] = param(
+        "volume",
+        '"volume": a lattice filling the (watertight) mesh, so erosion can dig in; '
+        '"surface": one layer of area-weighted surface samples.',
+    )
+    spacing: float | None = param(None, "Sample spacing (default: [fluid].spacing).", "m", gt=0)
+    erosion_rate: float = param(
+        0.0,
+        "k of the excess-shear-stress law d(remaining)/dt = -k (τ - τ_c): the fraction of a "
+        "sample removed per second per pascal of excess stress. 0 makes the object hard and "
+        "launches no erosion kernel.",
+        "1/(Pa·s)",
+        ge=0,
+    )
+    critical_stress: float = param(
+        0.05, "τ_c: shear stress below which the fluid does not erode the object.", "Pa", ge=0
+    )
+    hardening: float = param(
+        0.0, "Increase of τ_c with depth below the mesh surface (harder inside).", "Pa/m", ge=0
+    )
+    seed: int = param(0, "Seed of the surface sampler.", "", ge=0)
+
+    @property
+    def label(self) -> str:
+        return self.name or Path(self.mesh.split(":")[0]).stem or "solid"
+
+
+@dataclass
 class OutputConfig:
     """``[output]``: what the run writes."""
 
     directory: str = param("output", "Directory for every output file (relative to the working directory).")
+    usd: str = param(
+        "",
+        'USD cache file name inside the output directory (e.g. "scene.usdc"; .usda for '
+        "text); empty writes none.",
+    )
+    state: bool = param(True, "Write the full particle state of each frame as NPZ (frames/).")
+    ply: bool = param(False, "Write each solid's initial samples as a PLY point cloud.")
 
 
 @dataclass
@@ -168,6 +223,7 @@ class SceneConfig:
     simulation: SimulationConfig = param(doc="Time stepping.", factory=SimulationConfig)
     domain: DomainConfig = param(doc="Domain box and walls.", factory=DomainConfig)
     fluid: FluidConfig = param(doc="Fluid material and initial blocks.", factory=FluidConfig)
+    solid: list[SolidConfig] = param(doc="Solid objects (`[[solid]]` tables).", factory=list)
     output: OutputConfig = param(doc="Output files.", factory=OutputConfig)
 
 
@@ -333,6 +389,17 @@ def _validate_block(self: FluidBlock, path: str) -> None:
             raise SceneError(f"{path}: a sphere block needs both `center` and `radius`")
 
 
+def _validate_solid(self: SolidConfig, path: str) -> None:
+    if not self.mesh:
+        raise SceneError(
+            f"{path}.mesh: missing; name a built-in mesh (bunny, sphere, box, torus) or a mesh file"
+        )
+    if not isinstance(self.scale, tuple) and not self.scale > 0:
+        raise SceneError(f"{path}.scale = {self.scale!r}: expected a value > 0")
+    if isinstance(self.scale, tuple) and not all(v != 0 for v in self.scale):
+        raise SceneError(f"{path}.scale = {list(self.scale)}: no component may be 0")
+
+
 def _validate_domain(self: DomainConfig, path: str) -> None:
     for axis, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
         if not lo < hi:
@@ -344,6 +411,18 @@ def _validate_domain(self: DomainConfig, path: str) -> None:
 
 FluidBlock._validate = _validate_block  # type: ignore[attr-defined]
 DomainConfig._validate = _validate_domain  # type: ignore[attr-defined]
+SolidConfig._validate = _validate_solid  # type: ignore[attr-defined]
+
+
+def _check_unique_names(config: SceneConfig) -> None:
+    seen: dict[str, int] = {}
+    for k, solid in enumerate(config.solid):
+        if solid.label in seen:
+            raise SceneError(
+                f'[solid][{k}].name = "{solid.label}": already used by [solid]'
+                f"[{seen[solid.label]}]; give each object its own name"
+            )
+        seen[solid.label] = k
 
 
 def load_scene_config(source: str | Path | dict) -> SceneConfig:
@@ -363,4 +442,5 @@ def load_scene_config(source: str | Path | dict) -> SceneConfig:
     config = from_dict(SceneConfig, data)
     if not config.fluid.block:
         raise SceneError("[fluid.block]: the scene has no fluid; add at least one [[fluid.block]]")
+    _check_unique_names(config)
     return config

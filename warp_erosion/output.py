@@ -67,3 +67,43 @@ class NpzFrameWriter:
 
     def close(self) -> None:
         pass
+
+
+class UsdFrameWriter:
+    """Streams each frame of a :class:`~warp_erosion.simulation.Simulation` to a USD cache
+    (:class:`~warp_erosion.usd.UsdCacheWriter`): ``/World/fluid`` and ``/World/solid`` points
+    with stable ids, and the solids' source meshes for context. Frame 0 is the initial state."""
+
+    def __init__(self, path: str | Path, sim):
+        from .usd import UsdCacheWriter
+
+        self.path = Path(path)
+        self.files: list[Path] = []
+        cfg = sim.config
+        self._writer = UsdCacheWriter(self.path, fps=cfg.simulation.fps, start_frame=sim.frame)
+        for obj in sim.scene.solids:
+            self._writer.add_mesh(_usd_name(obj.name), obj.mesh.vertices, obj.mesh.faces)
+        spacing = np.full(sim.particle_count, cfg.fluid.spacing, np.float32)
+        for obj in sim.scene.solids:
+            spacing[obj.first : obj.first + obj.count] = obj.config.spacing or cfg.fluid.spacing
+        self._widths = spacing  # one spacing: neighbouring splats just touch
+        self.files.append(self.path)
+
+    def write(self, sim) -> Path:
+        from .usd import split_by_phase
+
+        data = sim.state.numpy(("positions", "velocities", "ids", "normals", "density", "pressure", "phase"))
+        fields = {k: data[k] for k in ("positions", "velocities", "ids", "density", "pressure", "phase")}
+        fields["widths"] = self._widths
+        groups = split_by_phase(fields, data["phase"])
+        groups["solid"]["normals"] = data["normals"][data["phase"] == SOLID]
+        self._writer.write_frame(sim.frame, groups)
+        return self.path
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+def _usd_name(name: str) -> str:
+    clean = "".join(c if c.isalnum() or c == "_" else "_" for c in name) or "solid"
+    return clean if not clean[0].isdigit() else f"_{clean}"

@@ -13,7 +13,9 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_SCENE = "drop"
+import numpy as np
+
+DEFAULT_SCENE = "bunny_erosion"
 log = logging.getLogger("warp_erosion")
 
 
@@ -33,6 +35,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--frames", type=int, default=None, help="frames to simulate (overrides the scene)")
     p.add_argument("--output", default=None, help="output directory (overrides [output].directory)")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse a fixed time step above the stability bound (instead of warning)",
+    )
     p.add_argument(
         "--plan",
         action="store_true",
@@ -68,16 +75,20 @@ def main(argv: list[str] | None = None) -> int:
 
     wp.config.log_level = wp.LOG_DEBUG if args.verbose else wp.LOG_WARNING
     from .config import SceneError
-    from .output import NpzFrameWriter
+    from .mesh import MeshError
+    from .output import NpzFrameWriter, UsdFrameWriter
     from .scene import load_scene
-    from .simulation import Simulation, SimulationBlowUp
+    from .simulation import Simulation, SimulationBlowUp, resolve_device
 
     try:
         if args.frames is not None and args.frames <= 0:
             raise SceneError(f"--frames {args.frames}: expected a positive integer")
-        scene = load_scene(args.scene)
-        sim = Simulation(scene, device=args.device)
-    except SceneError as exc:
+        device = resolve_device(args.device)
+        scene = load_scene(args.scene, device=device)
+        if args.strict:
+            scene.config.simulation.strict = True
+        sim = Simulation(scene, device=device)
+    except (SceneError, MeshError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -86,9 +97,25 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     frames = args.frames if args.frames is not None else scene.config.simulation.frames
-    out_dir = Path(args.output or scene.config.output.directory) / scene.name
-    writer = NpzFrameWriter(out_dir / "frames")
-    writers = [writer]
+    out_cfg = scene.config.output
+    out_dir = Path(args.output or out_cfg.directory) / scene.name
+    writers = []
+    if out_cfg.state:
+        writers.append(NpzFrameWriter(out_dir / "frames"))
+    if out_cfg.usd:
+        writers.append(UsdFrameWriter(out_dir / out_cfg.usd, sim))
+    extra_files = []
+    if out_cfg.ply:
+        from .sampling import write_ply
+
+        st = sim.state.numpy(("positions", "normals"))
+        for obj in scene.solids:
+            part = slice(obj.first, obj.first + obj.count)
+            extra_files.append(
+                write_ply(out_dir / f"{obj.name}.ply", st["positions"][part], st["normals"][part])
+            )
+    for w in writers:  # frame 0: the initial state
+        w.write(sim)
 
     from tqdm import tqdm
 
@@ -118,9 +145,20 @@ def main(argv: list[str] | None = None) -> int:
         for w in writers:
             w.close()
     wall = time.perf_counter() - start
-    files = [f for w in writers for f in w.files]
+    files = sorted({f for w in writers for f in w.files}) + extra_files
     print(f"{scene.name}: {status}")
-    print(f"  particles   {sim.particle_count} ({scene.fluid_particle_count} fluid)")
+    print(
+        f"  particles   {sim.particle_count} ({scene.fluid_particle_count} fluid, "
+        f"{scene.solid_particle_count} solid at the start)"
+    )
+    if sim.has_erosion:
+        budget = sim.mass_budget()
+        solid0 = float(scene.particles.mass[scene.particles.phase == 1].astype(np.float64).sum())
+        eroded = max(0.0, 1.0 - budget.intact / max(solid0, 1e-30))
+        print(
+            f"  erosion     {100 * eroded:.2f}% of the solid mass eroded, {budget.detached} "
+            f"samples detached into the fluid"
+        )
     print(f"  frames      {sim.frame} of {frames}, t = {sim.time:.4g} s")
     print(f"  steps       {sim.step_count} (dt = {sim.dt:.3g} s)")
     print(f"  wall time   {wall:.2f} s ({sim.step_count / max(wall, 1e-9):.0f} steps/s)")

@@ -280,7 +280,10 @@ def sample_volume_points(mesh: TriangleMesh, spacing: float, *, device: wp.Devic
         )
     device = wp.get_device(device)
     lo, hi = mesh.bounds
-    dims = np.floor((hi - lo) / spacing).astype(np.int64) + 1
+    # One node per cell of a grid of cubes of side `spacing` covering the box, centred on it:
+    # a box whose sides are whole multiples of the spacing gets its nodes half a spacing inside
+    # its faces, never on them (where the inside test is a coin toss and leaves holes).
+    dims = np.maximum(np.ceil((hi - lo) / spacing - 1e-9).astype(np.int64), 1)
     node_count = int(np.prod(dims))
     if node_count > _MAX_LATTICE_NODES:
         raise ValueError(

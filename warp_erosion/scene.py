@@ -9,13 +9,29 @@ Build one from a TOML file (:func:`load_scene`), a dict, or in code::
 
 from __future__ import annotations
 
+import logging
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import warp as wp
 
-from .config import FluidBlock, FluidConfig, SceneConfig, SceneError, load_scene_config
-from .state import FLUID, ParticleSet
+from .config import (
+    FluidBlock,
+    FluidConfig,
+    SceneConfig,
+    SceneError,
+    SolidConfig,
+    load_scene_config,
+)
+from .kernels import neighbours as k_neighbours
+from .kernels import solids as k_solids
+from .mesh import MeshError, TriangleMesh, load_mesh
+from .sampling import sample_surface, sample_volume
+from .state import FLUID, SOLID, ParticleSet
+
+log = logging.getLogger(__name__)
 
 SCENE_DIR = Path(__file__).resolve().parent.parent / "scenes"
 
@@ -90,6 +106,150 @@ def fluid_particles(config: SceneConfig) -> ParticleSet:
     return ParticleSet.concatenate(parts)
 
 
+@dataclass
+class SolidObject:
+    """One ``[[solid]]`` object after sampling.
+
+    Attributes:
+        name: its label in outputs. ``config``: its :class:`SolidConfig`.
+        mesh: the placed :class:`TriangleMesh` (world coordinates, metres).
+        first, count: its samples are particles ``first … first + count - 1`` of the scene.
+        sample_volume: [m³] volume each sample stands for; ``sample_mass`` [kg] the mass it
+            carries into the fluid when it erodes.
+    """
+
+    name: str
+    config: SolidConfig
+    mesh: TriangleMesh
+    first: int
+    count: int
+    sample_volume: float
+    sample_mass: float
+
+    @property
+    def erodible(self) -> bool:
+        return self.config.erosion_rate > 0.0
+
+
+def _solid_samples(
+    solid: SolidConfig, where: str, fluid: FluidConfig, fluid_mass: float, device
+) -> tuple[TriangleMesh, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Place, load and sample one solid: (mesh, points, normals, depth, sample volume)."""
+    try:
+        mesh = load_mesh(
+            solid.mesh, scale=solid.scale, rotation=solid.rotation, translation=solid.translation
+        )
+    except MeshError as exc:
+        raise SceneError(f'{where}.mesh = "{solid.mesh}": {exc}') from None
+    spacing = solid.spacing or fluid.spacing
+    try:
+        if solid.sampling == "volume":
+            samples = sample_volume(mesh, spacing, device=device)
+            points = samples.points
+            volume = spacing**3
+        else:
+            surface = sample_surface(mesh, spacing=spacing, seed=solid.seed, device=device)
+            points = surface.points
+            volume = mesh.area / max(1, len(points)) * spacing
+    except (MeshError, ValueError) as exc:
+        raise SceneError(f'{where}: cannot sample {solid.sampling} of "{solid.mesh}": {exc}') from None
+    if len(points) == 0:
+        raise SceneError(
+            f'{where}: sampling the {solid.sampling} of "{solid.mesh}" at spacing '
+            f"{spacing} m gave no sample; use a smaller spacing or a larger scale"
+        )
+    wmesh = wp.Mesh(
+        points=wp.array(mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+        indices=wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+    )
+    pts = wp.array(np.asarray(points, np.float32), dtype=wp.vec3, device=device)
+    depth = wp.zeros(len(points), dtype=float, device=device)
+    normals = wp.zeros(len(points), dtype=wp.vec3, device=device)
+    wp.launch(
+        k_solids.closest_surface,
+        len(points),
+        [wmesh.id, pts, float(2.0 * mesh.bounding_box_diagonal + spacing), depth, normals],
+        device=device,
+    )
+    return mesh, np.asarray(points), normals.numpy(), depth.numpy(), volume
+
+
+def _remove_fluid_in_solids(
+    fluid: ParticleSet, solids: list[SolidObject], solid_points: np.ndarray, spacing: float, device
+) -> ParticleSet:
+    """Drop fluid particles inside a solid mesh or closer than 0.9 spacing to a solid sample."""
+    if len(fluid) == 0 or len(solid_points) == 0:
+        return fluid
+    x = wp.array(fluid.positions, dtype=wp.vec3, device=device)
+    keep = np.ones(len(fluid), bool)
+    flag = wp.zeros(len(fluid), dtype=wp.int32, device=device)
+    for obj in solids:
+        wmesh = wp.Mesh(
+            points=wp.array(obj.mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+            indices=wp.array(obj.mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+            support_winding_number=True,
+        )
+        wp.launch(
+            k_solids.flag_inside_mesh,
+            len(fluid),
+            [wmesh.id, x, float(2.0 * obj.mesh.bounding_box_diagonal), flag],
+            device=device,
+        )
+        keep &= flag.numpy() == 0
+    radius = 0.9 * spacing
+    others = wp.array(solid_points.astype(np.float32), dtype=wp.vec3, device=device)
+    grid = wp.HashGrid(64, 64, 64, device=device)
+    grid.build(others, radius)
+    wp.launch(k_neighbours.mark_near, len(fluid), [grid.id, radius, others, x, flag], device=device)
+    keep &= flag.numpy() == 0
+    if not keep.all():
+        log.info("removed %d fluid particles that overlapped solids", int((~keep).sum()))
+    return ParticleSet(
+        *(
+            getattr(fluid, k)[keep]
+            for k in ("positions", "velocities", "mass", "phase", "normals", "object_id", "critical_stress")
+        )
+    )
+
+
+def solid_particles(
+    config: SceneConfig, fluid_mass: float, first: int, device=None
+) -> tuple[ParticleSet, list[SolidObject]]:
+    """Sample every ``[[solid]]`` into solid particles (numbered from ``first``)."""
+    device = wp.get_device(device)
+    lower = np.asarray(config.domain.lower)
+    upper = np.asarray(config.domain.upper)
+    parts, objects = [], []
+    for k, solid in enumerate(config.solid):
+        where = f"[solid][{k}]"
+        mesh, points, normals, depth, volume = _solid_samples(solid, where, config.fluid, fluid_mass, device)
+        if config.domain.walls != "none":
+            outside = np.any((points < lower) | (points > upper), axis=1)
+            if outside.any():
+                raise SceneError(
+                    f"{where}: {int(outside.sum())} of its {len(points)} samples lie outside the "
+                    f"domain (the placed mesh spans {np.round(mesh.bounds, 3).tolist()}); adjust "
+                    f"its scale/translation or enlarge [domain]"
+                )
+        n = len(points)
+        # A sample stands for `volume` of material; eroded, it is as much fluid.
+        mass = fluid_mass * volume / config.fluid.spacing**3
+        objects.append(SolidObject(solid.label, solid, mesh, first, n, volume, mass))
+        first += n
+        parts.append(
+            ParticleSet(
+                points,
+                np.zeros((n, 3)),
+                np.full(n, mass),
+                np.full(n, SOLID),
+                normals=normals,
+                object_id=np.full(n, k),
+                critical_stress=solid.critical_stress + solid.hardening * depth,
+            )
+        )
+    return ParticleSet.concatenate(parts), objects
+
+
 class Scene:
     """A scene ready to simulate: its configuration and its initial particles.
 
@@ -99,12 +259,20 @@ class Scene:
         source: the file it came from, if any.
     """
 
-    def __init__(self, config: SceneConfig, source: Path | None = None):
+    def __init__(self, config: SceneConfig, source: Path | None = None, device=None):
         self.config = config
         self.source = source
-        self.particles = fluid_particles(config)
-        if not np.any(self.particles.phase == FLUID):
-            raise SceneError("[fluid.block]: the scene holds no fluid particle")
+        fluid = fluid_particles(config)
+        self.fluid_mass = fluid_particle_mass(config.fluid)
+        solids, self.solids = solid_particles(config, self.fluid_mass, 0, device)
+        fluid = _remove_fluid_in_solids(fluid, self.solids, solids.positions, config.fluid.spacing, device)
+        if len(fluid) == 0:
+            raise SceneError(
+                "[fluid.block]: the scene holds no fluid particle (the blocks lie inside the solids)"
+            )
+        for obj in self.solids:  # fluid first, then solids
+            obj.first += len(fluid)
+        self.particles = ParticleSet.concatenate([fluid, solids])
 
     @property
     def name(self) -> str:
@@ -113,6 +281,10 @@ class Scene:
     @property
     def fluid_particle_count(self) -> int:
         return int(np.count_nonzero(self.particles.phase == FLUID))
+
+    @property
+    def solid_particle_count(self) -> int:
+        return int(np.count_nonzero(self.particles.phase == SOLID))
 
     def __repr__(self) -> str:
         return f"Scene({self.name!r}, {len(self.particles)} particles)"
@@ -127,11 +299,12 @@ def builtin_scene_path(name: str) -> Path:
     return path
 
 
-def load_scene(source: str | Path | dict) -> Scene:
-    """Load a scene from a TOML path, a built-in scene name, or a parsed dict."""
+def load_scene(source: str | Path | dict, device=None) -> Scene:
+    """Load a scene from a TOML path, a built-in scene name, or a parsed dict. ``device`` runs
+    the mesh sampling (default: Warp's default device)."""
     if isinstance(source, dict):
-        return Scene(load_scene_config(source))
+        return Scene(load_scene_config(source), device=device)
     path = Path(source)
     if not path.suffix and not path.exists():
         path = builtin_scene_path(str(source))
-    return Scene(load_scene_config(path), source=path)
+    return Scene(load_scene_config(path), source=path, device=device)

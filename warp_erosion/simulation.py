@@ -3,8 +3,9 @@
 ``Simulation.step()`` is the paper's Velocity Verlet step (§3) written as a list of passes.
 Only the passes a scene needs are assembled: no surface tension → no surface-tension kernel,
 no walls → no wall kernel, no solids → no boundary-volume kernel and no solid terms compiled
-into the density and force kernels. :meth:`Simulation.plan` lists every pass with the reason
-it runs or is left out (``python -m warp_erosion.run scene.toml --plan``).
+into the density and force kernels, no erodible object → no erosion kernel.
+:meth:`Simulation.plan` lists every pass with the reason it runs or is left out
+(``python -m warp_erosion.run scene.toml --plan``).
 """
 
 from __future__ import annotations
@@ -19,9 +20,10 @@ import numpy as np
 import warp as wp
 
 from .config import SceneError
-from .kernels import boundary as k_boundary  # noqa: I001  (kernels import warp lazily-compiled modules)
+from .kernels import boundary as k_boundary
 from .kernels import density as k_density
 from .kernels import diagnostics as k_diagnostics
+from .kernels import erosion as k_erosion
 from .kernels import forces as k_forces
 from .kernels import integrate as k_integrate
 from .scene import Scene
@@ -30,7 +32,7 @@ from .timestep import StepLimits, sound_speed, step_limits
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Pass", "Simulation", "SimulationBlowUp", "resolve_device"]
+__all__ = ["MassBudget", "Pass", "Simulation", "SimulationBlowUp", "resolve_device"]
 
 
 class SimulationBlowUp(RuntimeError):
@@ -49,13 +51,33 @@ class SimulationBlowUp(RuntimeError):
 
 @dataclass(frozen=True)
 class Pass:
-    """One pass of the pipeline: ``stage`` is "setup", "step" or "check"."""
+    """One pass of the pipeline: ``stage`` is "setup", "step", "frame" or "check"."""
 
     name: str
     stage: str
     kernel: str
     enabled: bool
     reason: str
+
+
+@dataclass(frozen=True)
+class MassBudget:
+    """Where the mass is [kg], summed in float64 from the float32 particle masses.
+
+    ``fluid``: fluid particles (eroded samples included once detached). ``solid``: samples
+    still attached, each with its whole mass. ``intact``: the solid mass not yet eroded
+    (Σ remaining·m); ``solid - intact`` is loosened material that leaves with its sample when
+    the sample detaches. ``fluid + solid`` is conserved exactly through detachment.
+    """
+
+    fluid: float
+    solid: float
+    intact: float
+    detached: int
+
+    @property
+    def total(self) -> float:
+        return self.fluid + self.solid
 
 
 def resolve_device(device: str | None) -> str:
@@ -87,8 +109,12 @@ class Simulation:
     Attributes:
         state: the :class:`~warp_erosion.state.ParticleState` (device arrays).
         time: simulated time [s]. ``step_count``: steps taken. ``frame``: frames completed.
-        dt: the time step [s]; ``steps_per_frame`` of them make one output frame.
+        dt: the current time step [s]; ``steps_per_frame`` of them make one output frame.
+            With ``[simulation].time_step = "auto"`` both are chosen anew each frame from the
+            stability limits at the current maximum speed and acceleration.
+        dt_bound, dt_limit: the stable step [s] and the name of the limit that sets it.
         launch_counts: kernel launches per pass name since creation (a ``Counter``).
+        max_speed, max_acceleration: fluid maxima [m/s], [m/s²] at the last check.
     """
 
     def __init__(self, scene: Scene, device: str | None = "auto"):
@@ -101,9 +127,13 @@ class Simulation:
         self.state = ParticleState(scene.particles, self.device)
         self.particle_count = self.state.particle_count
         self.has_solids = bool(np.any(scene.particles.phase == SOLID))
+        self.has_erosion = any(obj.erodible for obj in scene.solids)
         self.has_viscosity = fluid.viscosity > 0.0 or self.has_solids
+        self.has_artificial_viscosity = fluid.artificial_viscosity > 0.0
         self.has_surface_tension = fluid.surface_tension > 0.0
+        self.has_xsph = fluid.xsph > 0.0
         self.has_walls = cfg.domain.walls != "none"
+        self.adaptive = cfg.simulation.time_step == "auto"
         self.gravity = wp.vec3(*cfg.simulation.gravity)
         if fluid.eos == "tait":
             c = fluid.sound_speed
@@ -118,7 +148,10 @@ class Simulation:
         self.frame_dt = 1.0 / cfg.simulation.fps
         self.launch_counts: Counter[str] = Counter()
         self.check_interval = 10
-        self._choose_time_step()
+        self.detached_count = 0
+        self._warned_limits: set[str] = set()
+        self._lower = wp.vec3(*cfg.domain.lower)
+        self._upper = wp.vec3(*cfg.domain.upper)
         self.grid = wp.HashGrid(
             *_grid_dims(cfg.domain.lower, cfg.domain.upper, self.smoothing_length, self.particle_count),
             device=self.device,
@@ -127,15 +160,23 @@ class Simulation:
             fluid.eos, fluid.clamp_negative_pressure, self.has_solids, cfg.domain.walls
         )
         self._forces_kernel = k_forces.fluid_forces_kernel(
-            self.has_viscosity, self.has_solids, cfg.domain.walls, fluid.artificial_viscosity > 0.0
+            self.has_viscosity, self.has_solids, cfg.domain.walls, self.has_artificial_viscosity
         )
-        self._lower = wp.vec3(*cfg.domain.lower)
-        self._upper = wp.vec3(*cfg.domain.upper)
+        self._positions_kernel = k_integrate.integrate_positions_kernel(self.has_xsph)
         self._walls_kernel = (
             k_boundary.collide_walls_kernel(cfg.domain.walls == "floor") if self.has_walls else None
         )
-        self._speed = wp.zeros(1, dtype=float, device=self.device)
+        rates = [obj.config.erosion_rate for obj in scene.solids] or [0.0]
+        self._erosion_rate = wp.array(np.asarray(rates, np.float32), dtype=float, device=self.device)
+        akinci = [int(obj.config.sampling == "surface") for obj in scene.solids] or [0]
+        self._akinci = wp.array(np.asarray(akinci, np.int32), dtype=wp.int32, device=self.device)
+        self._extremes = wp.zeros(2, dtype=float, device=self.device)
         self._non_finite = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self._detached = wp.zeros(1, dtype=wp.int32, device=self.device)
+        v0 = np.linalg.norm(scene.particles.velocities, axis=1)
+        self.max_speed = float(v0.max(initial=0.0))
+        self.max_acceleration = float(np.linalg.norm(cfg.simulation.gravity))
+        self._choose_time_step(initial=True)
         self._initialise()
 
     # ---------------------------------------------------------------------------------------
@@ -146,30 +187,43 @@ class Simulation:
         """Every pass the pipeline knows, whether this scene runs it, and why."""
         f = self.config.fluid
         walls = self.config.domain.walls
+        erodible = [o.name for o in self.scene.solids if o.erodible]
+        dt_reason = (
+            f"adaptive: limits re-evaluated each frame (now {self.dt:.3g} s, {self.dt_limit})"
+            if self.adaptive
+            else f"fixed dt = {self.dt:.3g} s"
+        )
         return [
             Pass(
                 "boundary_volume",
                 "setup",
                 "compute_boundary_mass",
                 self.has_solids,
-                "solid samples present: Akinci boundary volumes"
+                f"Akinci boundary volumes of {self.scene.solid_particle_count} solid samples"
                 if self.has_solids
                 else "no solid samples in the scene",
+            ),
+            Pass(
+                "xsph",
+                "step",
+                "compute_xsph_velocity",
+                self.has_xsph,
+                f"XSPH ε = {f.xsph:g}" if self.has_xsph else "[fluid].xsph = 0",
             ),
             Pass(
                 "integrate_positions",
                 "step",
                 "integrate_positions",
                 True,
-                "Velocity Verlet: x' = x + v dt + a dt²/2",
+                f"Velocity Verlet: x' = x + v dt + a dt²/2; {dt_reason}",
             ),
             Pass(
                 "walls",
                 "step",
                 "collide_walls",
                 self.has_walls,
-                f'[domain].walls = "{walls}": wall density/pressure in the density and force '
-                f"kernels, projection with restitution {self.config.domain.restitution}"
+                f'[domain].walls = "{walls}": ghost particles in the density and force kernels, '
+                f"projection with restitution {self.config.domain.restitution}"
                 if self.has_walls
                 else '[domain].walls = "none"',
             ),
@@ -200,6 +254,11 @@ class Simulation:
                     if self.has_viscosity
                     else " (viscosity compiled out: [fluid].viscosity = 0)"
                 )
+                + (
+                    f" + artificial viscosity α = {f.artificial_viscosity:g}"
+                    if self.has_artificial_viscosity
+                    else ""
+                )
                 + (" + solid pressure/friction" if self.has_solids else ""),
             ),
             Pass(
@@ -219,6 +278,24 @@ class Simulation:
                 "Velocity Verlet: v' = v + (a + a') dt/2",
             ),
             Pass(
+                "erosion",
+                "step",
+                "erode_solid_samples",
+                self.has_erosion,
+                f"excess shear stress on {', '.join(erodible)}"
+                if self.has_erosion
+                else ("no solids" if not self.has_solids else "every [[solid]] has erosion_rate = 0"),
+            ),
+            Pass(
+                "detach",
+                "frame",
+                "detach_eroded_samples",
+                self.has_erosion,
+                "eroded samples become fluid; boundary volumes recomputed"
+                if self.has_erosion
+                else "nothing erodes",
+            ),
+            Pass(
                 "stability_check",
                 "check",
                 "check_fluid_state",
@@ -228,37 +305,40 @@ class Simulation:
             ),
         ]
 
-    def _choose_time_step(self) -> None:
+    def _choose_time_step(self, initial: bool = False) -> None:
         sim = self.config.simulation
         fluid = self.config.fluid
-        lower, upper = np.asarray(self.config.domain.lower), np.asarray(self.config.domain.upper)
-        g = float(np.linalg.norm(sim.gravity))
-        height = float(np.max(upper - lower))
-        v0 = float(np.max(np.linalg.norm(self.scene.particles.velocities, axis=1), initial=0.0))
-        v_est = max(v0, math.sqrt(2.0 * g * height))
+        v_est = self.max_speed
+        if initial:
+            # Before anything moves, assume the fastest fall the domain allows.
+            extent = np.subtract(self.config.domain.upper, self.config.domain.lower)
+            g = float(np.linalg.norm(sim.gravity))
+            v_est = max(v_est, math.sqrt(2.0 * g * float(np.max(extent))))
         self.limits: StepLimits = step_limits(
             smoothing_length=self.smoothing_length,
             sound_speed=self.sound_speed,
             max_speed=v_est,
-            max_acceleration=g,
+            max_acceleration=self.max_acceleration,
             viscosity=fluid.viscosity,
             rest_density=fluid.rest_density,
             surface_tension=fluid.surface_tension,
         )
         bound, limit_name = self.limits.bound(sim.cfl)
         self.dt_bound, self.dt_limit = bound, limit_name
-        if sim.time_step == "auto":
+        if self.adaptive:
             target = bound
         else:
             target = float(sim.time_step)
-            if target > bound * (1 + 1e-9):
+            if target > bound * (1 + 1e-9) and limit_name not in self._warned_limits:
                 msg = (
                     f"[simulation].time_step = {target:g} s exceeds the stable bound "
                     f"{bound:.3g} s set by the {limit_name} limit"
+                    + ("" if initial else f" at t = {self.time:.4g} s")
                 )
                 if sim.strict:
                     raise SceneError(msg + " ([simulation].strict = true)")
                 log.warning("%s; the run may blow up", msg)
+                self._warned_limits.add(limit_name)
         self.steps_per_frame = max(1, math.ceil(self.frame_dt / target - 1e-9))
         self.dt = self.frame_dt / self.steps_per_frame
 
@@ -275,8 +355,6 @@ class Simulation:
         self.grid.build(self.state.positions, self.smoothing_length)
 
     def _compute_boundary_volume(self) -> None:
-        if not self.has_solids:
-            return
         s = self.state
         self._launch(
             "boundary_volume",
@@ -285,8 +363,11 @@ class Simulation:
                 self.grid.id,
                 self.smoothing_length,
                 self.config.fluid.rest_density,
+                self._akinci,
+                s.mass,
                 s.positions,
                 s.phase,
+                s.object_id,
                 s.boundary_mass,
             ],
         )
@@ -367,15 +448,58 @@ class Simulation:
         self._launch(
             "walls",
             self._walls_kernel,
-            [wp.vec3(*d.lower), wp.vec3(*d.upper), d.restitution, s.phase, s.positions, s.velocities],
+            [self._lower, self._upper, d.restitution, s.phase, s.positions, s.velocities],
         )
+
+    def _erode(self, dt: float) -> None:
+        s = self.state
+        self._launch(
+            "erosion",
+            k_erosion.erode_solid_samples,
+            [
+                self.grid.id,
+                self.smoothing_length,
+                dt,
+                self.config.fluid.viscosity,
+                self._erosion_rate,
+                s.critical_stress,
+                s.mass,
+                s.positions,
+                s.velocities,
+                s.phase,
+                s.density,
+                s.normals,
+                s.object_id,
+                s.remaining,
+                s.shear_stress,
+                s.fluid_velocity,
+            ],
+        )
+
+    def _detach(self) -> int:
+        """Turn used-up solid samples into fluid; returns how many detached."""
+        s = self.state
+        self._detached.zero_()
+        self._launch(
+            "detach",
+            k_erosion.detach_eroded_samples,
+            [s.remaining, s.fluid_velocity, s.phase, s.velocities, s.accelerations, self._detached],
+        )
+        count = int(self._detached.numpy()[0])
+        if count:
+            # The grid still holds the current positions; only phases changed.
+            self.detached_count += count
+            self._compute_boundary_volume()
+            self._compute_density_pressure()
+        return count
 
     def _initialise(self) -> None:
         # a at t = 0, so that the first Verlet step has its a·dt²/2 term.
         if self.particle_count == 0:
             return
         self._build_grid()
-        self._compute_boundary_volume()
+        if self.has_solids:
+            self._compute_boundary_volume()
         self._compute_density_pressure()
         self._compute_accelerations(self.state.accelerations, 0.0)
 
@@ -388,10 +512,27 @@ class Simulation:
         if self.particle_count:
             s = self.state
             dt = self.dt
+            if self.has_xsph:
+                # The grid and densities are those of the current positions (end of last step).
+                self._launch(
+                    "xsph",
+                    k_integrate.compute_xsph_velocity,
+                    [
+                        self.grid.id,
+                        self.smoothing_length,
+                        self.config.fluid.xsph,
+                        s.mass,
+                        s.positions,
+                        s.velocities,
+                        s.phase,
+                        s.density,
+                        s.xsph_velocity,
+                    ],
+                )
             self._launch(
                 "integrate_positions",
-                k_integrate.integrate_positions,
-                [dt, s.phase, s.velocities, s.accelerations, s.positions],
+                self._positions_kernel,
+                [dt, s.phase, s.velocities, s.accelerations, s.xsph_velocity, s.positions],
             )
             self._collide_walls()
             self._build_grid()
@@ -402,17 +543,24 @@ class Simulation:
                 k_integrate.integrate_velocities,
                 [dt, s.phase, s.accelerations_new, s.velocities, s.accelerations],
             )
+            if self.has_erosion:
+                self._erode(dt)
         self.step_count += 1
         self.time += self.dt
         if self.step_count % self.check_interval == 0:
             self.check_stability()
 
     def advance_frame(self) -> None:
-        """Advance one output frame (``steps_per_frame`` steps), then check stability."""
+        """Advance one output frame (``steps_per_frame`` steps), detach eroded samples, and
+        check stability. With an adaptive time step, dt is chosen first from the current state."""
+        if self.frame > 0:
+            self._choose_time_step()
         for _ in range(self.steps_per_frame):
             self.step()
         self.frame += 1
         self.time = self.frame * self.frame_dt  # no drift from summing dt
+        if self.has_erosion:
+            self._detach()
         self.check_stability()
 
     def run(
@@ -440,34 +588,46 @@ class Simulation:
                 on_frame(self)
 
     def check_stability(self) -> None:
-        """Raise :class:`SimulationBlowUp` if any fluid value is non-finite or too fast."""
+        """Raise :class:`SimulationBlowUp` if any fluid value is non-finite or too fast;
+        otherwise record ``max_speed`` and ``max_acceleration``."""
         if self.particle_count == 0:
             return
         s = self.state
-        self._speed.zero_()
+        self._extremes.zero_()
         self._non_finite.zero_()
         self._launch(
             "stability_check",
             k_diagnostics.check_fluid_state,
-            [s.phase, s.positions, s.velocities, s.density, self._speed, self._non_finite],
+            [
+                s.phase,
+                s.positions,
+                s.velocities,
+                s.accelerations,
+                s.density,
+                self._extremes,
+                self._non_finite,
+            ],
         )
         non_finite = int(self._non_finite.numpy()[0])
-        speed = float(self._speed.numpy()[0])
+        speed, accel = (float(v) for v in self._extremes.numpy())
         limit = self.config.simulation.max_speed
-        self.max_speed = speed
         if non_finite == 0 and speed <= limit:
+            self.max_speed, self.max_acceleration = speed, accel
             return
-        h = s.numpy(("positions", "velocities", "density", "phase", "ids"))
+        h = s.numpy(("positions", "velocities", "accelerations", "density", "phase", "ids"))
         fluid = h["phase"] == FLUID
         if non_finite:
-            for name in ("velocities", "positions", "density"):
+            for name, label in (
+                ("velocities", "velocity"),
+                ("positions", "position"),
+                ("accelerations", "acceleration"),
+                ("density", "density"),
+            ):
                 a = h[name].reshape(len(fluid), -1)
                 bad = fluid & ~np.all(np.isfinite(a), axis=1)
                 if bad.any():
                     i = int(np.argmax(bad))
-                    quantity = "non-finite " + {"velocities": "velocity", "positions": "position"}.get(
-                        name, name
-                    )
+                    quantity = f"non-finite {label}"
                     detail = f"{non_finite} fluid particles have non-finite values"
                     break
         else:
@@ -512,6 +672,23 @@ class Simulation:
     def pressure(self, phase: int | None = FLUID) -> np.ndarray:
         """Pressure [Pa], (N,) float32 (fluid only)."""
         return self._select("pressure", phase)
+
+    def ids(self, phase: int | None = FLUID) -> np.ndarray:
+        """Stable particle ids, (N,) int64."""
+        return self._select("ids", phase)
+
+    def mass_budget(self) -> MassBudget:
+        """Fluid and solid mass [kg] now (see :class:`MassBudget`)."""
+        h = self.state.numpy(("mass", "phase", "remaining"))
+        m = h["mass"].astype(np.float64)
+        fluid = h["phase"] == FLUID
+        solid = h["phase"] == SOLID
+        return MassBudget(
+            fluid=float(m[fluid].sum()),
+            solid=float(m[solid].sum()),
+            intact=float((m * np.clip(h["remaining"], 0.0, 1.0))[solid].sum()),
+            detached=self.detached_count,
+        )
 
     def __repr__(self) -> str:
         return (

@@ -30,6 +30,7 @@ class ParticleSet:
         phase: shape (N,), int32, one of FLUID, SOLID, INACTIVE.
         normals: surface normals of solid samples (unit), zero for fluid, shape (N, 3).
         object_id: index of the solid object a sample belongs to, -1 for fluid, shape (N,).
+        critical_stress: [Pa] erosion threshold τ_c of each solid sample (0 for fluid).
     """
 
     positions: np.ndarray
@@ -38,6 +39,7 @@ class ParticleSet:
     phase: np.ndarray
     normals: np.ndarray = field(default=None)  # type: ignore[assignment]
     object_id: np.ndarray = field(default=None)  # type: ignore[assignment]
+    critical_stress: np.ndarray = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         n = len(self.positions)
@@ -51,6 +53,9 @@ class ParticleSet:
         if self.object_id is None:
             self.object_id = np.full(n, -1, np.int32)
         self.object_id = np.asarray(self.object_id, dtype=np.int32).reshape(n)
+        if self.critical_stress is None:
+            self.critical_stress = np.zeros(n, np.float32)
+        self.critical_stress = np.asarray(self.critical_stress, dtype=np.float32).reshape(n)
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -63,7 +68,15 @@ class ParticleSet:
         return ParticleSet(
             *(
                 np.concatenate([getattr(p, k) for p in parts])
-                for k in ("positions", "velocities", "mass", "phase", "normals", "object_id")
+                for k in (
+                    "positions",
+                    "velocities",
+                    "mass",
+                    "phase",
+                    "normals",
+                    "object_id",
+                    "critical_stress",
+                )
             )
         )
 
@@ -84,6 +97,12 @@ class ParticleState:
         ids: int64, stable per particle for the whole run (USD ``ids``).
         normals: unit vec3, surface normals of solid samples.
         object_id: int32, solid object of each sample, -1 for fluid.
+        critical_stress: [Pa], float32: erosion threshold τ_c of each solid sample.
+        remaining: float32 in [0, 1]: fraction of each solid sample not yet eroded (1 for fluid).
+        shear_stress: [Pa], float32: last wall shear stress τ estimated at each solid sample.
+        fluid_velocity: [m/s], vec3: Shepard-averaged fluid velocity at each solid sample, the
+            velocity an eroded sample leaves with.
+        xsph_velocity: [m/s], vec3: XSPH velocity correction (scratch).
     """
 
     def __init__(self, particles: ParticleSet, device: wp.context.Device | str | None = None):
@@ -103,6 +122,11 @@ class ParticleState:
         self.ids = wp.array(np.arange(n, dtype=np.int64), dtype=wp.int64, device=d)
         self.normals = wp.array(particles.normals, dtype=wp.vec3, device=d)
         self.object_id = wp.array(particles.object_id, dtype=wp.int32, device=d)
+        self.critical_stress = wp.array(particles.critical_stress, dtype=float, device=d)
+        self.remaining = wp.array(np.ones(n, np.float32), dtype=float, device=d)
+        self.shear_stress = wp.zeros(n, dtype=float, device=d)
+        self.fluid_velocity = wp.zeros(n, dtype=wp.vec3, device=d)
+        self.xsph_velocity = wp.zeros(n, dtype=wp.vec3, device=d)
 
     ARRAYS = (
         "positions",
@@ -116,6 +140,8 @@ class ParticleState:
         "ids",
         "normals",
         "object_id",
+        "remaining",
+        "shear_stress",
     )
 
     def numpy(self, names: tuple[str, ...] = ARRAYS) -> dict[str, np.ndarray]:

@@ -1,0 +1,93 @@
+"""Erosion of solid samples by the fluid (PHYSICS.md §5; not implemented in the seed paper).
+
+Excess-shear-stress law: each solid sample b keeps the fraction ``remaining_b`` of its material.
+The fluid's velocity near b, ``v̄_b = Σ_i V_i v_i W(r_bi)`` (V_i = m_i/ρ_i, fluid neighbours
+only), is split along the sample's outward normal n_b; its tangential part gives the wall shear
+stress ``τ_b = μ |v̄_t| / d`` with d = h/2, the distance over which the no-slip solid brings the
+fluid to rest. Then ``d remaining_b / dt = -k (τ_b - τ_c,b)`` where τ_b > τ_c,b. v̄ is not
+normalised by Σ V W on purpose: a sample only half wetted (at a flat interface Σ V W ≈ 1/2) or
+buried under other samples sees proportionally less of the flow.
+
+Once ``remaining_b ≤ 0`` the sample detaches (:func:`detach_eroded_samples`): it becomes a fluid
+particle, keeping its mass, and moves off with the local fluid velocity (the Shepard average
+``v̄_b / Σ V W``).
+"""
+
+import warp as wp
+
+from .phase import FLUID, SOLID
+from .smoothing import w_poly6
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def erode_solid_samples(
+    # Model:
+    grid: wp.uint64,
+    smoothing_length: float,
+    dt: float,
+    viscosity: float,
+    erosion_rate: wp.array(dtype=float),  # per object [1/(Pa·s)]
+    critical_stress: wp.array(dtype=float),  # per sample [Pa]
+    mass: wp.array(dtype=float),
+    # State in:
+    positions_in: wp.array(dtype=wp.vec3),
+    velocities_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    density_in: wp.array(dtype=float),
+    normals_in: wp.array(dtype=wp.vec3),
+    object_id_in: wp.array(dtype=wp.int32),
+    # State in/out:
+    remaining: wp.array(dtype=float),
+    # Out:
+    shear_stress_out: wp.array(dtype=float),
+    fluid_velocity_out: wp.array(dtype=wp.vec3),
+):
+    tid = wp.tid()
+    b = wp.hash_grid_point_id(grid, tid)
+    if phase_in[b] != SOLID:
+        return
+    rate = erosion_rate[object_id_in[b]]
+    if rate <= 0.0:
+        return
+    h = smoothing_length
+    x = positions_in[b]
+    v_sum = wp.vec3(0.0)
+    w_sum = float(0.0)
+    for i in wp.hash_grid_query(grid, x, h):
+        if phase_in[i] == FLUID:
+            w = mass[i] / density_in[i] * w_poly6(wp.length_sq(x - positions_in[i]), h)
+            v_sum += w * velocities_in[i]
+            w_sum += w
+    n = normals_in[b]
+    v_t = v_sum - wp.dot(v_sum, n) * n
+    tau = viscosity * wp.length(v_t) / (0.5 * h)
+    shear_stress_out[b] = tau
+    if w_sum > 0.0:
+        fluid_velocity_out[b] = v_sum / w_sum
+    excess = tau - critical_stress[b]
+    if excess > 0.0:
+        remaining[b] = remaining[b] - rate * excess * dt
+
+
+@wp.kernel
+def detach_eroded_samples(
+    # State in:
+    remaining_in: wp.array(dtype=float),
+    fluid_velocity_in: wp.array(dtype=wp.vec3),
+    # State in/out:
+    phase: wp.array(dtype=wp.int32),
+    velocities: wp.array(dtype=wp.vec3),
+    accelerations: wp.array(dtype=wp.vec3),
+    # Out: [0] += number detached.
+    detached_out: wp.array(dtype=wp.int32),
+):
+    """Solid samples with nothing remaining become fluid particles (mass unchanged)."""
+    b = wp.tid()
+    if phase[b] != SOLID or remaining_in[b] > 0.0:
+        return
+    phase[b] = FLUID
+    velocities[b] = fluid_velocity_in[b]
+    accelerations[b] = wp.vec3(0.0)
+    wp.atomic_add(detached_out, 0, 1)

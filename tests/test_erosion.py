@@ -1,0 +1,204 @@
+"""Erosion: solids as boundary particles, the excess-shear-stress law, detachment, mass."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warp_erosion.config import load_scene_config
+from warp_erosion.kernels import solids as k_solids
+from warp_erosion.scene import Scene
+from warp_erosion.simulation import Simulation
+from warp_erosion.state import FLUID, SOLID
+
+# A slab of solid on the floor (a box mesh, volume-sampled) under a block of fluid.
+SLAB = {
+    "simulation": {"fps": 50, "gravity": [0.0, -9.81, 0.0]},
+    "domain": {"lower": [0, 0, 0], "upper": [0.3, 0.4, 0.3], "walls": "box"},
+    "fluid": {"spacing": 0.02, "block": [{"lower": [0.0, 0.06, 0.0], "upper": [0.3, 0.18, 0.3]}]},
+    "solid": [
+        {
+            "mesh": "box",
+            "name": "slab",
+            "scale": [0.3, 0.06, 0.3],
+            "translation": [0.15, 0.03, 0.15],
+            "erosion_rate": 1.0,
+            "critical_stress": 0.3,
+        }
+    ],
+}
+
+
+def _scene(data, device, **solid_changes) -> Scene:
+    data = copy.deepcopy(data)
+    data["solid"][0].update(solid_changes)
+    return Scene(load_scene_config(data), device=device)
+
+
+def test_solid_samples_are_boundary_particles(device):
+    scene = _scene(SLAB, device)
+    assert scene.solid_particle_count > 0 and scene.fluid_particle_count > 0
+    sim = Simulation(scene, device)
+    # Akinci boundary mass fills the fluid's kernel: the bottom fluid layer starts near ρ0.
+    st = sim.state.numpy(("positions", "density", "phase", "boundary_mass"))
+    fluid = st["phase"] == FLUID
+    bottom = fluid & (st["positions"][:, 1] < 0.06 + 0.02)
+    assert np.all(st["boundary_mass"][st["phase"] == SOLID] > 0)
+    assert abs(np.median(st["density"][bottom]) / 1000.0 - 1.0) < 0.05
+
+
+def _inside_depth(points, mesh, device):
+    """Depth of each point inside the mesh (0 outside)."""
+    wmesh = wp.Mesh(
+        points=wp.array(mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+        indices=wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+        support_winding_number=True,
+    )
+    x = wp.array(points.astype(np.float32), dtype=wp.vec3, device=device)
+    inside = wp.zeros(len(points), dtype=wp.int32, device=device)
+    depth = wp.zeros(len(points), dtype=float, device=device)
+    normal = wp.zeros(len(points), dtype=wp.vec3, device=device)
+    wp.launch(k_solids.flag_inside_mesh, len(points), [wmesh.id, x, 10.0, inside], device=device)
+    wp.launch(k_solids.closest_surface, len(points), [wmesh.id, x, 10.0, depth, normal], device=device)
+    return np.where(inside.numpy() == 1, depth.numpy(), 0.0)
+
+
+@pytest.mark.slow
+def test_no_fluid_enters_a_hard_solid(device):
+    # Water falls 0.2 m onto a hard sphere.
+    data = {
+        "simulation": {"fps": 25},
+        "domain": {"lower": [0, 0, 0], "upper": [0.4, 0.5, 0.4], "walls": "box"},
+        "fluid": {"spacing": 0.02, "block": [{"lower": [0.08, 0.3, 0.08], "upper": [0.32, 0.42, 0.32]}]},
+        "solid": [{"mesh": "sphere", "scale": 0.1, "translation": [0.2, 0.12, 0.2]}],
+    }
+    scene = Scene(load_scene_config(data), device=device)
+    sim = Simulation(scene, device)
+    assert not sim.has_erosion
+    sim.run(seconds=0.6)
+    depth = _inside_depth(sim.positions(), scene.solids[0].mesh, device)
+    # The sampled solid resolves its surface to one spacing: its outer lattice nodes lie up to
+    # ~0.9 spacing below the mesh surface, and fluid may rest against them, never get through.
+    assert depth.max() < 0.02, depth.max()
+    inside = depth > 0.0
+    assert inside.mean() < 0.05  # only a few particles even reach below the mesh surface
+    assert np.all(np.isfinite(sim.positions()))
+
+
+def test_hard_object_launches_no_erosion_kernel(device):
+    hard = Simulation(_scene(SLAB, device, erosion_rate=0.0), device)
+    soft = Simulation(_scene(SLAB, device), device)
+    for sim in (hard, soft):
+        sim.step()
+    assert "erosion" not in hard.launch_counts and soft.launch_counts["erosion"] == 1
+    plan = {p.name: p for p in hard.plan()}
+    assert not plan["erosion"].enabled and "erosion_rate = 0" in plan["erosion"].reason
+
+
+def test_fluid_at_rest_on_a_solid_does_not_erode_it(device):
+    sim = Simulation(_scene(SLAB, device), device)
+    sim.run(seconds=0.4)
+    st = sim.state.numpy(("remaining", "phase", "shear_stress"))
+    solid = st["phase"] == SOLID
+    assert st["shear_stress"][solid].max() < 0.3  # below τ_c: settling flow only
+    assert np.all(st["remaining"][solid] == 1.0)
+    assert sim.detached_count == 0
+
+
+SHEAR = {
+    # A fluid layer sliding over a solid slab, no gravity, no walls: a controlled shear flow.
+    "simulation": {"fps": 200, "gravity": [0.0, 0.0, 0.0], "time_step": 0.0002},
+    "domain": {"lower": [-1, -1, -1], "upper": [1, 1, 1], "walls": "none"},
+    "fluid": {
+        "spacing": 0.02,
+        "viscosity": 0.1,
+        "block": [{"lower": [-0.1, 0.0, -0.1], "upper": [0.1, 0.06, 0.1], "velocity": [1.0, 0.0, 0.0]}],
+    },
+    "solid": [
+        {
+            "mesh": "box",
+            "scale": [0.3, 0.06, 0.3],
+            "translation": [0.0, -0.03, 0.0],
+            "erosion_rate": 2.0,
+            "critical_stress": 0.5,
+        }
+    ],
+}
+
+
+def test_erosion_follows_the_excess_shear_stress_law(device):
+    scene = _scene(SHEAR, device)
+    sim = Simulation(scene, device)
+    sim.step()  # τ of the first step is recorded with the erosion it caused
+    st = sim.state.numpy(("remaining", "shear_stress", "phase"))
+    solid = st["phase"] == SOLID
+    tau = st["shear_stress"][solid].astype(np.float64)
+    expected = 1.0 - 2.0 * np.maximum(tau - 0.5, 0.0) * sim.dt
+    np.testing.assert_allclose(st["remaining"][solid], expected, rtol=0, atol=1e-6)
+    assert (tau > 0.5).sum() > 50  # the top layer is sheared above τ_c
+    assert np.all(tau[st["remaining"][solid] == 1.0] <= 0.5)
+
+
+def test_erosion_rate_scales_with_k(device):
+    eroded = []
+    for k in (1.0, 2.0, 4.0):
+        sim = Simulation(_scene(SHEAR, device, erosion_rate=k), device)
+        for _ in range(20):
+            sim.step()
+        st = sim.state.numpy(("remaining", "phase"))
+        eroded.append(float((1.0 - st["remaining"][st["phase"] == SOLID]).sum()))
+    assert eroded[0] > 0
+    # Before anything detaches, the flow does not feel k: erosion is exactly proportional.
+    assert eroded[1] / eroded[0] == pytest.approx(2.0, rel=1e-4)
+    assert eroded[2] / eroded[0] == pytest.approx(4.0, rel=1e-4)
+
+
+def test_detachment_conserves_mass_and_ids(device):
+    sim = Simulation(_scene(SHEAR, device, erosion_rate=400.0, critical_stress=0.2), device)
+    before = sim.mass_budget()
+    ids0 = np.sort(sim.ids(None))
+    fluid0 = len(sim.positions())
+    sim.run(frames=3)
+    after = sim.mass_budget()
+    assert after.detached > 20
+    assert len(sim.positions()) == fluid0 + after.detached
+    # Phases flip; masses never change: fluid + attached solid is constant in float64 sums.
+    assert after.total == pytest.approx(before.total, rel=1e-12)
+    assert after.fluid > before.fluid and after.solid < before.solid
+    np.testing.assert_array_equal(np.sort(sim.ids(None)), ids0)  # ids stay unique and stable
+    assert np.all(np.isfinite(sim.positions())) and np.all(np.isfinite(sim.density()))
+    # A detached sample leaves with the flow: +x, like the sliding layer.
+    st = sim.state.numpy(("phase", "velocities", "object_id"))
+    was_solid = (st["phase"] == FLUID) & (st["object_id"] == 0)
+    assert was_solid.sum() == after.detached
+    assert np.median(st["velocities"][was_solid, 0]) > 0.2
+
+
+def test_erosion_is_deterministic_on_one_device(device):
+    runs = []
+    for _ in range(2):
+        sim = Simulation(_scene(SHEAR, device, erosion_rate=400.0, critical_stress=0.2), device)
+        sim.run(frames=2)
+        runs.append(sim.state.numpy(("positions", "remaining", "phase")))
+    for key in runs[0]:
+        np.testing.assert_array_equal(runs[0][key], runs[1][key])
+
+
+def test_hardening_raises_critical_stress_with_depth(device):
+    scene = _scene(SLAB, device, hardening=100.0)
+    p = scene.particles
+    solid = p.phase == SOLID
+    x, y, z = p.positions[solid].T
+    tau_c = p.critical_stress[solid]
+    # The slab spans y in [0, 0.06] (sample layers at 0.01, 0.03, 0.05); away from its sides
+    # the middle layer is 0.03 deep, the top one 0.01: the middle is harder by 100 Pa/m × 0.02 m.
+    away = (np.abs(x - 0.15) < 0.1) & (np.abs(z - 0.15) < 0.1)
+    middle = away & (np.abs(y - 0.03) < 0.005)
+    top = away & (y > 0.045)
+    assert tau_c[middle] == pytest.approx(0.3 + 100.0 * 0.03, abs=1e-4)
+    assert tau_c[top] == pytest.approx(0.3 + 100.0 * 0.01, abs=1e-4)
+    assert tau_c[middle].min() > tau_c[top].max()
+    assert tau_c.min() >= 0.3
