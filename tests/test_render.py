@@ -1,0 +1,313 @@
+"""Splat renderer: coverage against a mesh ray cast, Phong shading, determinism, devices, helpers."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import trimesh
+import warp as wp
+from PIL import Image as PILImage
+
+from warp_erosion.kernels import phase
+from warp_erosion.render import (
+    Camera,
+    Image,
+    Light,
+    RenderSettings,
+    color_by,
+    coverage_metrics,
+    estimate_fluid_normals,
+    estimate_splat_radii,
+    raycast_mesh,
+    render_splats,
+    render_splats_with_weights,
+    save_animation,
+    save_png,
+)
+
+HAS_CUDA = wp.get_cuda_device_count() > 0
+
+
+def _bunny_triangles() -> tuple[np.ndarray, np.ndarray]:
+    import warp.examples
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(os.path.join(warp.examples.get_asset_directory(), "bunny.usd"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/root/bunny"))
+    vertices = np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
+    faces = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64).reshape(-1, 3)
+    return vertices, faces
+
+
+def _surface_samples(mesh: trimesh.Trimesh, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    points, face = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    return points.astype(np.float32), mesh.face_normals[face].astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    mesh = trimesh.creation.icosphere(subdivisions=5, radius=1.0)
+    return (mesh.vertices, mesh.faces, *_surface_samples(mesh, 40_000, seed=7))
+
+
+@pytest.fixture(scope="module")
+def bunny():
+    vertices, faces = _bunny_triangles()
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    assert mesh.volume > 0.0  # outward winding, so face normals point out (back-face culling relies on it)
+    return (vertices, faces, *_surface_samples(mesh, 80_000, seed=11))
+
+
+VIEWS = [(0.4, 0.3, 1.0), (1.0, 0.0, 0.0), (-0.5, 0.8, -1.0)]
+
+
+@pytest.mark.parametrize("shape", ["sphere", "bunny"])
+def test_splats_cover_the_raycast_silhouette_without_holes(shape, device, request):
+    vertices, faces, points, normals = request.getfixturevalue(shape)
+    radii = estimate_splat_radii(points, device=device)
+    for view in VIEWS:
+        camera = Camera.framing(vertices, direction=view, width=256, height=256)
+        _, weights = render_splats_with_weights(points, normals, radii, None, camera, device=device)
+        silhouette, _ = raycast_mesh(vertices, faces, camera, device=device)
+        metrics = coverage_metrics(weights, silhouette)
+        assert metrics["silhouette_pixels"] > 10_000, (view, metrics)
+        assert metrics["hole_ratio"] < 0.005, (view, metrics)
+        assert metrics["iou"] >= 0.98, (view, metrics)
+
+
+def _plane(spacing: float = 0.02, half: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+    axis = np.arange(-half, half + 0.5 * spacing, spacing)
+    x, y = np.meshgrid(axis, axis, indexing="ij")
+    points = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1).astype(np.float32)
+    normals = np.tile(np.float32([0.0, 0.0, 1.0]), (len(points), 1))
+    return points, normals
+
+
+def _pixel_view_vector(camera: Camera, i: int, j: int) -> np.ndarray:
+    right, up, forward = camera.basis()
+    ray = (
+        forward
+        + ((i + 0.5 - camera.width / 2) * right + (camera.height / 2 - j - 0.5) * up) / camera.focal_px
+    )
+    return -ray / np.linalg.norm(ray)
+
+
+@pytest.mark.parametrize(
+    "light_direction",
+    [
+        (0.0, 0.0, 1.0),
+        (0.6, 0.0, 0.8),
+        (0.0, -0.8, 0.6),
+        (-0.5, 0.5, 0.5),
+        (1.0, 0.0, 0.0),
+        (0.3, 0.4, -0.87),
+    ],
+)
+def test_plane_shading_follows_phong(light_direction, device):
+    points, normals = _plane()
+    camera = Camera(eye=(0.0, 0.0, 2.0), target=(0.0, 0.0, 0.0), fov_y=30.0, width=64, height=64)
+    l_dir = np.asarray(light_direction) / np.linalg.norm(light_direction)
+    n = np.array([0.0, 0.0, 1.0])
+    n_dot_l = max(0.0, float(n @ l_dir))
+    i = j = 32
+
+    # Diffuse only: the pixel is max(0, n·l) for a white light and a white splat.
+    flat = RenderSettings(ambient=0.0, specular=0.0)
+    image = render_splats(
+        points, normals, 0.03, (1.0, 1.0, 1.0), camera, [Light(light_direction)], device, settings=flat
+    )
+    np.testing.assert_allclose(image[j, i], n_dot_l, atol=1e-4)
+
+    # Full Phong with a coloured light: k_a a + L (a max(0, n·l) + k_s max(0, r·v)^s).
+    albedo = np.array([0.9, 0.6, 0.3])
+    light = Light(light_direction, color=(1.0, 0.8, 0.5), intensity=0.5)
+    settings = RenderSettings(ambient=0.1, specular=0.4, shininess=20.0)
+    image = render_splats(points, normals, 0.03, albedo, camera, [light], device, settings=settings)
+    v = _pixel_view_vector(camera, i, j)
+    r = 2.0 * (n @ l_dir) * n - l_dir
+    highlight = 0.4 * max(0.0, float(r @ v)) ** 20.0 if n_dot_l > 0.0 else 0.0
+    expected = 0.1 * albedo + 0.5 * np.array(light.color) * (albedo * n_dot_l + highlight)
+    np.testing.assert_allclose(image[j, i], expected, atol=1e-4)
+
+
+def test_facing_splat_is_shaded_as_a_sphere(device):
+    # One camera-facing splat of radius 0.5 at the origin, seen from z = 3 with a head light: the
+    # impostor normal gives n·l = sqrt(1 - ρ²) at ρ radii from the centre.
+    camera = Camera(eye=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), fov_y=30.0, width=48, height=48)
+    settings = RenderSettings(ambient=0.0, specular=0.0)
+    image, weights = render_splats_with_weights(
+        np.zeros((1, 3)),
+        None,
+        0.5,
+        (1.0, 1.0, 1.0),
+        camera,
+        [Light((0.0, 0.0, 1.0))],
+        device,
+        settings=settings,
+    )
+    jj, ii = np.mgrid[0 : camera.height, 0 : camera.width]
+    sx = (ii + 0.5 - camera.width / 2) / camera.focal_px
+    sy = (camera.height / 2 - jj - 0.5) / camera.focal_px
+    rho2 = 9.0 * (sx**2 + sy**2) / 0.25
+    inside = rho2 <= 1.0
+    assert inside.sum() > 300
+    np.testing.assert_array_equal(weights > 0.0, inside)
+    np.testing.assert_allclose(image[..., 0][inside], np.sqrt(1.0 - rho2[inside]), atol=2e-3)
+
+
+def test_render_is_deterministic(bunny, device):
+    vertices, _, points, normals = bunny
+    radii = estimate_splat_radii(points, device=device)
+    camera = Camera.framing(vertices, direction=VIEWS[0], width=256, height=256)
+    colors = color_by(points[:, 1], "viridis")
+    first = render_splats_with_weights(points, normals, radii, colors, camera, device=device)
+    second = render_splats_with_weights(points, normals, radii, colors, camera, device=device)
+    np.testing.assert_array_equal(first[0], second[0])
+    np.testing.assert_array_equal(first[1], second[1])
+
+
+@pytest.mark.skipif(not HAS_CUDA, reason="needs a CUDA device")
+def test_cpu_and_cuda_agree(bunny):
+    vertices, _, points, normals = bunny
+    radii_cpu = estimate_splat_radii(points, device="cpu")
+    np.testing.assert_allclose(estimate_splat_radii(points, device="cuda:0"), radii_cpu, rtol=1e-5)
+    camera = Camera.framing(vertices, direction=VIEWS[0], width=256, height=256)
+    image_cpu, weight_cpu = render_splats_with_weights(points, normals, radii_cpu, None, camera, device="cpu")
+    image_gpu, weight_gpu = render_splats_with_weights(
+        points, normals, radii_cpu, None, camera, device="cuda:0"
+    )
+    # Float contraction differs between the backends, so a fragment on the edge of a disc or of the
+    # ε depth window can flip; such pixels are rare and the rest agree to quantisation.
+    differ = np.abs(image_cpu - image_gpu).max(axis=2) > 1e-4
+    assert differ.mean() < 0.002
+    assert np.abs(image_cpu - image_gpu).mean() < 1e-4
+    assert ((weight_cpu > 0) != (weight_gpu > 0)).mean() < 0.001
+
+
+def test_import_and_empty_frame_build_and_launch_no_kernel():
+    # A fresh interpreter, so other tests' kernels are not loaded yet: count wp.launch calls and
+    # read the splat module's loaded executables (Module.execs, one per device once built).
+    script = textwrap.dedent(
+        """
+        import json
+        import numpy as np
+        import warp as wp
+        launched = []
+        launch = wp.launch
+        wp.launch = lambda kernel, *a, **k: (launched.append(kernel.key), launch(kernel, *a, **k))
+        import warp_erosion.render as render
+        module = wp.get_module("warp_erosion.kernels.splat")
+        after_import = len(module.execs)
+        camera = render.Camera(width=8, height=4)
+        image = render.render_splats(np.zeros((0, 3)), None, 0.1, None, camera, device="cpu")
+        frame, weight = render.SplatRenderer("cpu").render(np.zeros((0, 3)), None, 0.1, None, camera)
+        print(json.dumps({
+            "after_import": after_import,
+            "loaded": len(module.execs),
+            "launched": launched,
+            "image": image.tolist(),
+            "frame": frame.numpy().tolist(),
+            "weight_max": float(weight.numpy().max()),
+        }))
+        """
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=120
+    )
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    assert report["after_import"] == 0
+    assert report["loaded"] == 0
+    assert report["launched"] == []
+    background = RenderSettings().background
+    np.testing.assert_allclose(np.asarray(report["image"]), np.broadcast_to(background, (4, 8, 3)), atol=1e-7)
+    np.testing.assert_allclose(np.asarray(report["frame"]), np.broadcast_to(background, (4, 8, 3)), atol=1e-7)
+    assert report["weight_max"] == 0.0
+
+
+@pytest.mark.parametrize("k", [1, 8, 16])
+def test_knn_radii_match_brute_force(k, device):
+    rng = np.random.default_rng(5)
+    # Points at negative coordinates and a dense clump (PHYSICS.md §8 on hash-grid boundaries).
+    points = np.concatenate([rng.uniform(-5.0, -3.0, (1200, 3)), rng.normal(-4.0, 0.01, (300, 3))])
+    points = points.astype(np.float32)
+    radii = estimate_splat_radii(points, k=k, scale=2.0, device=device)
+    d = np.sqrt(((points[:, None, :].astype(np.float64) - points[None, :, :]) ** 2).sum(axis=2))
+    np.fill_diagonal(d, np.inf)
+    expected = 2.0 * np.sort(d, axis=1)[:, :k].mean(axis=1)
+    np.testing.assert_allclose(radii, expected, rtol=1e-4)
+
+
+def test_knn_radii_reject_k_beyond_list_length():
+    with pytest.raises(ValueError, match="k must be between 1 and 16"):
+        estimate_splat_radii(np.zeros((4, 3)), k=17, device="cpu")
+
+
+def test_color_field_normals_point_outward_and_flag_interior(device):
+    h = 0.1
+    axis = np.arange(-10, 11) * (h / 2.0)
+    lattice = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
+    points = lattice[np.linalg.norm(lattice, axis=1) <= 0.5].astype(np.float32)
+    distance = np.linalg.norm(points, axis=1)
+    phases = np.full(len(points), int(phase.FLUID), np.int32)
+    phases[:5] = int(phase.SOLID)
+    normals, facing = estimate_fluid_normals(points, h, phase=phases, device=device)
+    fluid = phases == int(phase.FLUID)
+    outer = fluid & (distance > 0.46)
+    inner = fluid & (distance < 0.38)
+    radial = points / np.maximum(distance, 1e-9)[:, None]
+    assert not facing[outer].any()
+    assert (np.sum(normals[outer] * radial[outer], axis=1) > 0.9).all()
+    assert facing[inner].all()
+    assert np.all(normals[inner] == 0.0)
+    assert not facing[~fluid].any() and np.all(normals[~fluid] == 0.0)
+
+
+def test_color_by_maps_ranges_and_phases():
+    viridis = color_by(np.array([0.0, 0.5, 1.0, np.nan]), "viridis")
+    np.testing.assert_allclose(viridis[0], np.array([0x44, 0x01, 0x54]) / 255.0, atol=1e-6)
+    np.testing.assert_allclose(viridis[2], np.array([0xFD, 0xE7, 0x25]) / 255.0, atol=1e-6)
+    np.testing.assert_allclose(viridis[3], 0.5)
+    clipped = color_by(np.array([-1.0, 2.0]), "gray", vmin=0.0, vmax=1.0)
+    np.testing.assert_allclose(clipped, [[0.0] * 3, [1.0] * 3])
+    phases = color_by(np.array([int(phase.FLUID), int(phase.SOLID)]), "phase")
+    assert phases[0, 2] > phases[0, 0] and phases[1, 0] > phases[1, 2]
+    with pytest.raises(ValueError, match="did you mean 'viridis'"):
+        color_by(np.zeros(2), "virdis")
+
+
+def test_png_notebook_display_and_gif(tmp_path):
+    frame = np.zeros((6, 10, 3), np.float32)
+    frame[:, :5, 0] = 1.0
+    path = save_png(tmp_path / "frames" / "a.png", frame)
+    back = np.asarray(PILImage.open(path))
+    assert back.shape == (6, 10, 3) and back[0, 0, 0] == 255 and back[0, 9, 0] == 0
+    assert Image(frame)._repr_png_().startswith(b"\x89PNG\r\n\x1a\n")
+    gif = save_animation(tmp_path / "a.gif", [frame, 1.0 - frame, Image(frame)], fps=10)
+    assert PILImage.open(gif).n_frames == 3
+    with pytest.raises(ValueError, match=".gif or .mp4"):
+        save_animation(tmp_path / "a.avi", [frame])
+
+
+def test_camera_look_at_and_framing_keep_points_in_view():
+    camera = Camera(eye=(1.0, 2.0, 3.0), target=(0.0, 0.5, 0.0), width=80, height=60)
+    view = camera.look_at()
+    np.testing.assert_allclose(view @ [1.0, 2.0, 3.0, 1.0], [0.0, 0.0, 0.0, 1.0], atol=1e-12)
+    target = view @ [0.0, 0.5, 0.0, 1.0]
+    np.testing.assert_allclose(target[:2], 0.0, atol=1e-12)
+    assert target[2] < 0.0
+    points = np.random.default_rng(0).normal(size=(500, 3))
+    framed = Camera.framing(points, direction=(1.0, 1.0, 0.2), width=160, height=90)
+    right, up, forward = framed.basis()
+    rel = points - np.asarray(framed.eye)
+    depth = rel @ forward
+    u = framed.width / 2 + framed.focal_px * (rel @ right) / depth
+    v = framed.height / 2 - framed.focal_px * (rel @ up) / depth
+    assert (depth > 0).all() and (u > 0).all() and (u < 160).all() and (v > 0).all() and (v < 90).all()
+    with pytest.raises(ValueError, match="parallel"):
+        Camera(eye=(0.0, 3.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0)).basis()
