@@ -51,3 +51,46 @@ def test_plan_prints_passes_without_running(tmp_path):
     assert "[skip] surface_tension" in proc.stdout
     assert "[run ] density_pressure" in proc.stdout
     assert not list(tmp_path.iterdir())
+
+
+def test_render_output_writes_pngs_and_no_images_compiles_no_splat_kernel(tmp_path):
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(
+        """
+name = "tiny"
+[simulation]
+fps = 50
+[domain]
+upper = [0.2, 0.2, 0.2]
+[fluid]
+spacing = 0.02
+[[fluid.block]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.1, 0.1, 0.1]
+[render]
+images = true
+width = 64
+height = 48
+animation = "tiny.gif"
+"""
+    )
+    proc = _run(str(scene), "--frames", "2", "--output", str(tmp_path), "--device", "cpu", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    pngs = sorted(tmp_path.glob("tiny/renders/frame_*.png"))
+    assert len(pngs) == 3  # frames 0, 1, 2
+    from PIL import Image
+
+    with Image.open(pngs[-1]) as im:
+        assert im.size == (64, 48)
+        assert len(set(im.getdata())) > 4  # not a blank background
+    assert (tmp_path / "tiny" / "tiny.gif").is_file()
+    # Without [render] images nothing builds the splat module, although it is imported.
+    code = f"""
+import warp as wp, warp_erosion as we
+sim = we.Simulation(we.load_scene({str(scene)!r}.replace('tiny.toml', 'tiny.toml')), 'cpu')
+sim.run(frames=1)
+m = wp.get_module('warp_erosion.kernels.splat')
+print('splat execs', len(m.execs))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert "splat execs 0" in out.stdout, out.stderr

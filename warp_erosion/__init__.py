@@ -17,12 +17,15 @@ from .config import (
     FluidBlock,
     FluidConfig,
     OutputConfig,
+    RenderConfig,
     SceneConfig,
     SceneError,
     SimulationConfig,
+    SolidConfig,
     load_scene_config,
 )
 from .mesh import BUILTIN_MESHES, MeshError, TriangleMesh, load_mesh
+from .render import Camera, Image, Light, RenderSettings, color_by, render_splats, save_png
 from .sampling import (
     SurfaceSamples,
     VolumeSamples,
@@ -31,13 +34,23 @@ from .sampling import (
     write_ply,
 )
 from .scene import Scene, load_scene
-from .simulation import Simulation, SimulationBlowUp
+from .simulation import MassBudget, Simulation, SimulationBlowUp
 from .state import FLUID, INACTIVE, SOLID, ParticleSet, ParticleState
 from .usd import UsdCacheWriter, read_usd_frames
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Camera",
+    "Image",
+    "Light",
+    "MassBudget",
+    "RenderConfig",
+    "RenderSettings",
+    "SolidConfig",
+    "color_by",
+    "render_splats",
+    "save_png",
     "BUILTIN_MESHES",
     "FLUID",
     "INACTIVE",

@@ -216,6 +216,23 @@ class OutputConfig:
 
 
 @dataclass
+class RenderConfig:
+    """``[render]``: point-splat images of the fluid and the solids (none unless asked)."""
+
+    images: bool = param(False, "Write a PNG of each frame (renders/); false compiles no splat kernel.")
+    animation: str = param("", "Also write an animated GIF of all frames (file name); empty: none.")
+    width: int = param(640, "Image width.", "px", gt=0)
+    height: int = param(480, "Image height.", "px", gt=0)
+    eye: Vec3 | None = param(None, "Camera position (default: in front of and above the domain).", "m")
+    target: Vec3 | None = param(None, "Point the camera looks at (default: the domain centre).", "m")
+    fov: float = param(40.0, "Vertical field of view.", "degrees", gt=0, le=170)
+    light: Vec3 = param((0.3, 0.8, 0.5), "Direction towards the light (world space).")
+    color_by: Literal["phase", "density", "speed"] = param(
+        "phase", "Colour of the splats: by phase (water/solid), by density or by speed."
+    )
+
+
+@dataclass
 class SceneConfig:
     """A whole scene file."""
 
@@ -225,6 +242,7 @@ class SceneConfig:
     fluid: FluidConfig = param(doc="Fluid material and initial blocks.", factory=FluidConfig)
     solid: list[SolidConfig] = param(doc="Solid objects (`[[solid]]` tables).", factory=list)
     output: OutputConfig = param(doc="Output files.", factory=OutputConfig)
+    render: RenderConfig = param(doc="Rendered images.", factory=RenderConfig)
 
 
 # --------------------------------------------------------------------------------------------

@@ -107,3 +107,75 @@ class UsdFrameWriter:
 def _usd_name(name: str) -> str:
     clean = "".join(c if c.isalnum() or c == "_" else "_" for c in name) or "solid"
     return clean if not clean[0].isdigit() else f"_{clean}"
+
+
+class FrameRenderer:
+    """Renders each frame as point splats (:mod:`warp_erosion.render`) to ``renders/*.png``,
+    and optionally an animated GIF at the end. Created only when ``[render]`` asks for images,
+    so a scene without image output never builds a splat kernel."""
+
+    def __init__(self, directory: str | Path, sim, animation: str = ""):
+        from . import render
+
+        self._render = render
+        self.directory = Path(directory)
+        self.files: list[Path] = []
+        self._frames: list[np.ndarray] = []
+        self._animation = self.directory.parent / animation if animation else None
+        cfg = sim.config
+        rc = cfg.render
+        lower, upper = np.asarray(cfg.domain.lower), np.asarray(cfg.domain.upper)
+        centre = 0.5 * (lower + upper)
+        size = float(np.linalg.norm(upper - lower))
+        target = np.asarray(rc.target if rc.target is not None else centre)
+        eye = np.asarray(rc.eye if rc.eye is not None else centre + size * np.array([0.15, 0.55, 1.1]))
+        self.camera = render.Camera(
+            eye=tuple(eye), target=tuple(target), fov_y=rc.fov, width=rc.width, height=rc.height
+        )
+        self.lights = [render.Light(direction=tuple(rc.light))]
+        self._renderer = render.SplatRenderer(sim.device)
+        self._fps = cfg.simulation.fps
+        spacing = np.full(sim.particle_count, cfg.fluid.spacing, np.float32)
+        for obj in sim.scene.solids:
+            spacing[obj.first : obj.first + obj.count] = obj.config.spacing or cfg.fluid.spacing
+        self._spacing = spacing
+
+    def write(self, sim) -> Path:
+        r = self._render
+        cfg = sim.config
+        st = sim.state.numpy(("positions", "velocities", "normals", "density", "phase", "mass"))
+        live = (st["phase"] == FLUID) | (st["phase"] == SOLID)
+        x, phase = st["positions"][live], st["phase"][live]
+        volumes = np.where(
+            st["phase"] == FLUID, st["mass"] / np.maximum(st["density"], 1e-9), self._spacing**3
+        )[live]
+        fluid_normals, facing = r.estimate_fluid_normals(
+            x, sim.smoothing_length, phase=phase, volumes=volumes, device=sim.device
+        )
+        normals = np.where((phase == SOLID)[:, None], st["normals"][live], fluid_normals)
+        # Splats of about the particle spacing overlap their neighbours, closing the surface.
+        radii = 0.75 * self._spacing[live]
+        rc = cfg.render
+        if rc.color_by == "phase":
+            colors = r.color_by(phase, "phase")
+        elif rc.color_by == "density":
+            colors = r.color_by(st["density"][live], "viridis")
+        else:
+            colors = r.color_by(np.linalg.norm(st["velocities"][live], axis=1), "water")
+        image, _ = self._renderer.render(
+            x, normals, radii, colors, self.camera, self.lights, facing=facing & (phase == FLUID)
+        )
+        pixels = image.numpy()
+        path = self.directory / f"frame_{sim.frame:05d}.png"
+        self.directory.mkdir(parents=True, exist_ok=True)
+        frame = r.Image(pixels)
+        atomic_write(path, lambda f: f.write(frame.to_png()))
+        self.files.append(path)
+        if self._animation is not None:
+            self._frames.append(frame.to_uint8())  # 8-bit: a quarter of the float frame
+        return path
+
+    def close(self) -> None:
+        if self._animation is not None and self._frames:
+            self._render.save_animation(self._animation, self._frames, fps=self._fps)
+            self.files.append(self._animation)

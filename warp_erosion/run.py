@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     wp.config.log_level = wp.LOG_DEBUG if args.verbose else wp.LOG_WARNING
     from .config import SceneError
     from .mesh import MeshError
-    from .output import NpzFrameWriter, UsdFrameWriter
+    from .output import FrameRenderer, NpzFrameWriter, UsdFrameWriter
     from .scene import load_scene
     from .simulation import Simulation, SimulationBlowUp, resolve_device
 
@@ -104,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         writers.append(NpzFrameWriter(out_dir / "frames"))
     if out_cfg.usd:
         writers.append(UsdFrameWriter(out_dir / out_cfg.usd, sim))
+    render_cfg = scene.config.render
+    if render_cfg.images or render_cfg.animation:
+        writers.append(FrameRenderer(out_dir / "renders", sim, animation=render_cfg.animation))
     extra_files = []
     if out_cfg.ply:
         from .sampling import write_ply
