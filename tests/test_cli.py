@@ -82,7 +82,7 @@ animation = "tiny.gif"
 
     with Image.open(pngs[-1]) as im:
         assert im.size == (64, 48)
-        assert len(set(im.getdata())) > 4  # not a blank background
+        assert len(np.unique(np.asarray(im).reshape(-1, 3), axis=0)) > 4  # not a blank background
     assert (tmp_path / "tiny" / "tiny.gif").is_file()
     # Without [render] images nothing builds the splat module, although it is imported.
     code = f"""
