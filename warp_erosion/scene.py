@@ -33,7 +33,11 @@ from .state import FLUID, SOLID, ParticleSet
 
 log = logging.getLogger(__name__)
 
-SCENE_DIR = Path(__file__).resolve().parent.parent / "scenes"
+def _scene_dir() -> Path:
+    # Installed as the package warp_erosion.scenes (pip install . and pip install -e . alike).
+    from importlib.resources import files
+
+    return Path(str(files("warp_erosion.scenes")))
 
 
 def poly6_lattice_sum(spacing: float, h: float) -> float:
@@ -292,9 +296,10 @@ class Scene:
 
 def builtin_scene_path(name: str) -> Path:
     """Path of a scene shipped in ``scenes/`` by name (``"drop"`` → scenes/drop.toml)."""
-    path = SCENE_DIR / f"{name}.toml"
+    scene_dir = _scene_dir()
+    path = scene_dir / f"{name}.toml"
     if not path.is_file():
-        names = sorted(p.stem for p in SCENE_DIR.glob("*.toml"))
+        names = sorted(p.stem for p in scene_dir.glob("*.toml"))
         raise SceneError(f"no built-in scene {name!r}; built-in scenes: {', '.join(names)}")
     return path
 
