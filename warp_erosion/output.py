@@ -74,13 +74,18 @@ class UsdFrameWriter:
     (:class:`~warp_erosion.usd.UsdCacheWriter`): ``/World/fluid`` and ``/World/solid`` points
     with stable ids, and the solids' source meshes for context. Frame 0 is the initial state."""
 
-    def __init__(self, path: str | Path, sim):
+    def __init__(self, path: str | Path, sim, resume: bool = False):
         from .usd import UsdCacheWriter
 
         self.path = Path(path)
         self.files: list[Path] = []
         cfg = sim.config
-        self._writer = UsdCacheWriter(self.path, fps=cfg.simulation.fps, start_frame=sim.frame)
+        if resume:
+            self._writer = UsdCacheWriter(
+                self.path, fps=cfg.simulation.fps, start_frame=0, resume_after=sim.frame
+            )
+        else:
+            self._writer = UsdCacheWriter(self.path, fps=cfg.simulation.fps, start_frame=sim.frame)
         for obj in sim.scene.solids:
             self._writer.add_mesh(_usd_name(obj.name), obj.mesh.vertices, obj.mesh.faces)
         spacing = np.full(sim.particle_count, cfg.fluid.spacing, np.float32)
@@ -179,3 +184,10 @@ class FrameRenderer:
         if self._animation is not None and self._frames:
             self._render.save_animation(self._animation, self._frames, fps=self._fps)
             self.files.append(self._animation)
+
+
+def write_checkpoint(path: str | Path, sim) -> Path:
+    """Save :meth:`Simulation.checkpoint` atomically (``--resume`` continues from it)."""
+    data = sim.checkpoint()
+    atomic_write(Path(path), lambda f: np.savez(f, **data))
+    return Path(path)

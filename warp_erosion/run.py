@@ -36,6 +36,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=None, help="frames to simulate (overrides the scene)")
     p.add_argument("--output", default=None, help="output directory (overrides [output].directory)")
     p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from the checkpoint of an interrupted run in the output directory",
+    )
+    p.add_argument(
         "--strict",
         action="store_true",
         help="refuse a fixed time step above the stability bound (instead of warning)",
@@ -76,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     wp.config.log_level = wp.LOG_DEBUG if args.verbose else wp.LOG_WARNING
     from .config import SceneError
     from .mesh import MeshError
-    from .output import FrameRenderer, NpzFrameWriter, UsdFrameWriter
+    from .output import FrameRenderer, NpzFrameWriter, UsdFrameWriter, write_checkpoint
     from .scene import load_scene
     from .simulation import Simulation, SimulationBlowUp, resolve_device
 
@@ -99,11 +104,29 @@ def main(argv: list[str] | None = None) -> int:
     frames = args.frames if args.frames is not None else scene.config.simulation.frames
     out_cfg = scene.config.output
     out_dir = Path(args.output or out_cfg.directory) / scene.name
+    checkpoint_path = out_dir / "checkpoint.npz"
+    resumed = False
+    if args.resume:
+        if not checkpoint_path.is_file():
+            print(f"error: --resume: no checkpoint {checkpoint_path}; run without --resume", file=sys.stderr)
+            return 2
+        try:
+            with np.load(checkpoint_path) as data:
+                sim.restore(data)
+        except SceneError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        resumed = True
+        log.info("resuming %s after frame %d (t = %.4g s)", scene.name, sim.frame, sim.time)
     writers = []
     if out_cfg.state:
         writers.append(NpzFrameWriter(out_dir / "frames"))
     if out_cfg.usd:
-        writers.append(UsdFrameWriter(out_dir / out_cfg.usd, sim))
+        try:
+            writers.append(UsdFrameWriter(out_dir / out_cfg.usd, sim, resume=resumed))
+        except (OSError, ValueError) as exc:
+            print(f"error: [output].usd: {exc}", file=sys.stderr)
+            return 2
     render_cfg = scene.config.render
     if render_cfg.images or render_cfg.animation:
         writers.append(FrameRenderer(out_dir / "renders", sim, animation=render_cfg.animation))
@@ -117,20 +140,27 @@ def main(argv: list[str] | None = None) -> int:
             extra_files.append(
                 write_ply(out_dir / f"{obj.name}.ply", st["positions"][part], st["normals"][part])
             )
-    for w in writers:  # frame 0: the initial state
-        w.write(sim)
+    if not resumed:
+        for w in writers:  # frame 0: the initial state
+            w.write(sim)
+        write_checkpoint(checkpoint_path, sim)
 
     from tqdm import tqdm
 
-    bar = tqdm(total=frames, unit="frame", disable=args.quiet, dynamic_ncols=True, desc=scene.name)
+    bar = tqdm(
+        total=frames, initial=sim.frame, unit="frame", disable=args.quiet, dynamic_ncols=True, desc=scene.name
+    )
+    first_step = sim.step_count
     start = time.perf_counter()
 
     def on_frame(s) -> None:
         for w in writers:
             w.write(s)
+        write_checkpoint(checkpoint_path, s)  # after the frame's files: never ahead of them
         elapsed = time.perf_counter() - start
         bar.set_postfix_str(
-            f"t={s.time:.3f}s {s.step_count / elapsed:.0f} steps/s {s.particle_count} particles",
+            f"t={s.time:.3f}s {(s.step_count - first_step) / elapsed:.0f} steps/s "
+            f"{s.particle_count} particles",
             refresh=False,
         )
         bar.update(1)
@@ -138,11 +168,17 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     status = "done"
     try:
-        sim.run(frames=frames, on_frame=on_frame)
+        sim.run(frames=max(0, frames - sim.frame), on_frame=on_frame)
     except SimulationBlowUp as exc:
         status, code = f"stopped: {exc}", 3
     except KeyboardInterrupt:
-        status, code = f"interrupted after frame {sim.frame}", 130
+        status, code = (
+            (
+                f"interrupted during frame {sim.frame + 1}; frames up to {sim.frame} are "
+                f"complete (continue with --resume)"
+            ),
+            130,
+        )
     finally:
         bar.close()
         for w in writers:
@@ -164,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     print(f"  frames      {sim.frame} of {frames}, t = {sim.time:.4g} s")
     print(f"  steps       {sim.step_count} (dt = {sim.dt:.3g} s)")
-    print(f"  wall time   {wall:.2f} s ({sim.step_count / max(wall, 1e-9):.0f} steps/s)")
+    steps_run = sim.step_count - first_step
+    print(f"  wall time   {wall:.2f} s ({steps_run / max(wall, 1e-9):.0f} steps/s)")
     print(f"  device      {sim.device} ({sim.device.name})")
     print(
         f"  output      {len(files)} files in {out_dir}"

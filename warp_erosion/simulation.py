@@ -690,6 +690,79 @@ class Simulation:
             detached=self.detached_count,
         )
 
+    # ---------------------------------------------------------------------------------------
+    # Checkpoints
+    # ---------------------------------------------------------------------------------------
+
+    _CHECKPOINT_ARRAYS = (
+        "positions",
+        "velocities",
+        "accelerations",
+        "density",
+        "pressure",
+        "mass",
+        "boundary_mass",
+        "phase",
+        "ids",
+        "normals",
+        "object_id",
+        "critical_stress",
+        "remaining",
+        "shear_stress",
+        "fluid_velocity",
+    )
+    _CHECKPOINT_SCALARS = (
+        "time",
+        "step_count",
+        "frame",
+        "dt",
+        "steps_per_frame",
+        "max_speed",
+        "max_acceleration",
+        "detached_count",
+    )
+
+    def config_fingerprint(self) -> str:
+        """A digest of the scene configuration; a checkpoint only resumes the same scene."""
+        import hashlib
+
+        return hashlib.sha256(repr(self.config).encode()).hexdigest()[:16]
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue this run exactly: all particle arrays and counters."""
+        data = self.state.numpy(self._CHECKPOINT_ARRAYS)
+        for name in self._CHECKPOINT_SCALARS:
+            data[name] = np.asarray(getattr(self, name))
+        data["warned_limits"] = np.asarray(sorted(self._warned_limits), dtype=str)
+        data["fingerprint"] = np.asarray(self.config_fingerprint())
+        return data
+
+    def restore(self, data) -> None:
+        """Continue from :meth:`checkpoint` data (a dict or an opened ``.npz``) of the same scene.
+
+        The result of the continued run equals that of an uninterrupted one: the hash grid is
+        rebuilt at the restored positions, which is where the interrupted run had built it.
+        """
+        if str(data["fingerprint"]) != self.config_fingerprint():
+            raise SceneError(
+                "--resume: the checkpoint was written for a different scene "
+                "configuration; run without --resume to start over"
+            )
+        for name in self._CHECKPOINT_ARRAYS:
+            values = np.asarray(data[name])
+            target = getattr(self.state, name)
+            if values.shape[0] != target.shape[0]:
+                raise SceneError(
+                    f"--resume: checkpoint holds {values.shape[0]} particles, the scene {target.shape[0]}"
+                )
+            target.assign(values)
+        for name in self._CHECKPOINT_SCALARS:
+            kind = type(getattr(self, name))
+            setattr(self, name, kind(np.asarray(data[name]).item()))
+        self._warned_limits = {str(v) for v in np.asarray(data["warned_limits"]).reshape(-1)}
+        if self.particle_count:
+            self._build_grid()
+
     def __repr__(self) -> str:
         return (
             f"Simulation({self.scene.name!r}, {self.particle_count} particles, "

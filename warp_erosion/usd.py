@@ -224,6 +224,8 @@ class UsdCacheWriter:
         file_format: ``"usdc"`` (crate, default) or ``"usda"`` (text, ~10x slower and larger). Taken
             from the extension of ``path`` unless it is ``.usd``.
         group_colors: displayColor per group name for frames that bring no ``colors``.
+        resume_after: continue the cache already at ``path`` after this frame (``--resume``):
+            frames up to it are kept, later ones dropped; ``next_frame`` is the one after it.
 
     Use as a context manager (or call ``close()``); every finished frame is on disk as soon as
     ``write_frame`` returns, whatever happens afterwards.
@@ -239,6 +241,7 @@ class UsdCacheWriter:
         meters_per_unit: float = 1.0,
         file_format: FileFormat | None = None,
         group_colors: Mapping[str, tuple[float, float, float]] | None = None,
+        resume_after: int | None = None,
     ) -> None:
         self.path = Path(path)
         suffix = self.path.suffix.lower()
@@ -300,9 +303,12 @@ class UsdCacheWriter:
         )
         self._root.documentation = "Particle cache written by warp_erosion.usd.UsdCacheWriter"
         self._world = Sdf.PrimSpec(self._root.pseudoRoot, _ROOT_PRIM, Sdf.SpecifierDef, "Xform")
-        # The new, empty root goes first, so the old one never names frame layers that are gone.
-        self._save_root()
-        self._remove_stale_files()
+        if resume_after is None:
+            # The new, empty root goes first, so the old one never names frame layers that are gone.
+            self._save_root()
+            self._remove_stale_files()
+        else:
+            self._resume(int(resume_after))
 
     # ------------------------------------------------------------------ public API
 
@@ -486,6 +492,26 @@ class UsdCacheWriter:
 
     def _frame_path(self, frame: int) -> Path:
         return self.frames_dir / f"{self._frame_prefix}{frame:0{_FRAME_DIGITS}d}{self._ext}"
+
+    def _resume(self, last_kept: int) -> None:
+        """Continue an existing cache after frame ``last_kept``: its frame layers up to there stay,
+        later ones (written after the checkpoint being resumed) go; the old root stays on disk,
+        valid, until the next frame replaces it."""
+        if not self.path.is_file():
+            raise FileNotFoundError(f"cannot resume USD cache {str(self.path)!r}: it does not exist")
+        kept = last_kept - self.start_frame + 1
+        missing = [f for f in range(self.start_frame, last_kept + 1) if not self._frame_path(f).is_file()]
+        if kept < 0 or missing:
+            raise ValueError(
+                f"cannot resume USD cache {str(self.path)!r} after frame {last_kept}: frame layers "
+                f"{missing[:5]} are missing"
+            )
+        later = re.compile(rf"{re.escape(self.path.stem)}\.(\d+)\{self._ext}")
+        for entry in self.frames_dir.iterdir():
+            match = later.fullmatch(entry.name)
+            if match and int(match.group(1)) > last_kept:
+                entry.unlink()
+        self.frame_count = kept
 
     def _remove_stale_files(self) -> None:
         """Remove what an earlier run with this path left: its frame, manifest and mesh layers and the

@@ -1,0 +1,105 @@
+"""Interrupted runs keep their finished frames, and --resume continues them exactly."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+SCENE = """
+name = "resumable"
+[simulation]
+fps = 40
+[domain]
+upper = [0.3, 0.3, 0.2]
+[fluid]
+spacing = 0.02
+xsph = 0.1
+[[fluid.block]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.12, 0.2, 0.2]
+[[solid]]
+mesh = "box"
+scale = [0.06, 0.06, 0.06]
+translation = [0.22, 0.03, 0.1]
+erosion_rate = 50.0
+critical_stress = 0.05
+[output]
+usd = "resumable.usdc"
+"""
+
+
+def _run(scene: Path, out: Path, *args: str, **kw):
+    return subprocess.run([sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu",
+                           "--output", str(out), "--quiet", *args], capture_output=True, text=True,
+                          timeout=300, **kw)
+
+
+def _final(out: Path) -> dict:
+    last = sorted((out / "resumable" / "frames").glob("frame_*.npz"))[-1]
+    with np.load(last) as data:
+        return {k: data[k] for k in data.files}
+
+
+def test_resume_gives_the_same_result_as_an_uninterrupted_run(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    assert _run(scene, whole, "--frames", "6").returncode == 0
+    assert _run(scene, split, "--frames", "3").returncode == 0
+    proc = _run(scene, split, "--frames", "6", "--resume")
+    assert proc.returncode == 0, proc.stderr
+    a, b = _final(whole), _final(split)
+    assert int(a["frame"]) == int(b["frame"]) == 6
+    for key in ("positions", "velocities", "density", "phase", "ids"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    # The USD cache continued too: frames 0..6 once each, equal to the uninterrupted one.
+    from warp_erosion.usd import read_usd_frames
+
+    ua = read_usd_frames(whole / "resumable" / "resumable.usdc")
+    ub = read_usd_frames(split / "resumable" / "resumable.usdc")
+    assert sorted(ub) == list(range(7))
+    np.testing.assert_array_equal(ua[6]["fluid"]["positions"], ub[6]["fluid"]["positions"])
+
+
+def test_resume_refuses_a_changed_scene_and_a_missing_checkpoint(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    proc = _run(scene, tmp_path / "none", "--resume")
+    assert proc.returncode == 2 and "no checkpoint" in proc.stderr
+    assert _run(scene, tmp_path / "o", "--frames", "1").returncode == 0
+    scene.write_text(SCENE.replace("xsph = 0.1", "xsph = 0.2"))
+    proc = _run(scene, tmp_path / "o", "--frames", "2", "--resume")
+    assert proc.returncode == 2 and "different scene" in proc.stderr
+
+
+def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu",
+                             "--output", str(out), "--quiet", "--frames", "400"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    frames_dir = out / "resumable" / "frames"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < 3:
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stdout
+    frames = sorted(frames_dir.glob("frame_*.npz"))
+    assert len(frames) >= 3
+    for f in frames:  # every file on disk is complete
+        with np.load(f) as data:
+            assert np.all(np.isfinite(data["positions"]))
+    assert not list(frames_dir.glob(".*.tmp"))
+    from warp_erosion.usd import read_usd_frames
+
+    usd = read_usd_frames(out / "resumable" / "resumable.usdc")
+    assert sorted(usd) == list(range(len(frames)))
