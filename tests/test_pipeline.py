@@ -127,3 +127,30 @@ def test_adaptive_time_step_follows_the_flow(device):
     assert sim.dt >= first
     assert sim.dt <= sim.dt_bound * (1 + 1e-9)
     assert sim.dt * sim.steps_per_frame == pytest.approx(sim.frame_dt)
+
+
+def _by_id(sim, name):
+    ids = sim.state.ids.numpy()
+    return getattr(sim.state, name).numpy()[np.argsort(ids)]
+
+
+@pytest.mark.parametrize("path", ["reorder", "graph"])
+def test_fast_paths_match_the_plain_path(device, path):
+    if path == "graph" and not device.startswith("cuda"):
+        pytest.skip("CUDA graphs need a CUDA device")
+    scene = _scene(fluid__xsph=0.1)
+    plain = Simulation(scene, device)
+    plain.reorder = False
+    plain.use_graph = False
+    fast = Simulation(scene, device)
+    fast.reorder = path == "reorder" or fast.reorder
+    fast.use_graph = path == "graph"
+    for sim in (plain, fast):
+        sim.run(frames=3)
+    assert fast.step_count == plain.step_count
+    for name in ("positions", "velocities"):
+        a, b = _by_id(plain, name), _by_id(fast, name)
+        # Summation order differs (neighbour order): float32 round-off, not a different answer.
+        assert np.abs(a - b).max() < 1e-4, name
+    if path == "graph":
+        assert fast.launch_counts["fluid_forces"] == plain.launch_counts["fluid_forces"]

@@ -88,10 +88,6 @@ class UsdFrameWriter:
             self._writer = UsdCacheWriter(self.path, fps=cfg.simulation.fps, start_frame=sim.frame)
         for obj in sim.scene.solids:
             self._writer.add_mesh(_usd_name(obj.name), obj.mesh.vertices, obj.mesh.faces)
-        spacing = np.full(sim.particle_count, cfg.fluid.spacing, np.float32)
-        for obj in sim.scene.solids:
-            spacing[obj.first : obj.first + obj.count] = obj.config.spacing or cfg.fluid.spacing
-        self._widths = spacing  # one spacing: neighbouring splats just touch
         self.files.append(self.path)
 
     def write(self, sim) -> Path:
@@ -99,7 +95,7 @@ class UsdFrameWriter:
 
         data = sim.state.numpy(("positions", "velocities", "ids", "normals", "density", "pressure", "phase"))
         fields = {k: data[k] for k in ("positions", "velocities", "ids", "density", "pressure", "phase")}
-        fields["widths"] = self._widths
+        fields["widths"] = sim.sample_spacing()  # one spacing: neighbouring points just touch
         groups = split_by_phase(fields, data["phase"])
         groups["solid"]["normals"] = data["normals"][data["phase"] == SOLID]
         self._writer.write_frame(sim.frame, groups)
@@ -140,26 +136,23 @@ class FrameRenderer:
         self.lights = [render.Light(direction=tuple(rc.light))]
         self._renderer = render.SplatRenderer(sim.device)
         self._fps = cfg.simulation.fps
-        spacing = np.full(sim.particle_count, cfg.fluid.spacing, np.float32)
-        for obj in sim.scene.solids:
-            spacing[obj.first : obj.first + obj.count] = obj.config.spacing or cfg.fluid.spacing
-        self._spacing = spacing
 
     def write(self, sim) -> Path:
         r = self._render
         cfg = sim.config
         st = sim.state.numpy(("positions", "velocities", "normals", "density", "phase", "mass"))
+        spacing = sim.sample_spacing()
         live = (st["phase"] == FLUID) | (st["phase"] == SOLID)
         x, phase = st["positions"][live], st["phase"][live]
         volumes = np.where(
-            st["phase"] == FLUID, st["mass"] / np.maximum(st["density"], 1e-9), self._spacing**3
+            st["phase"] == FLUID, st["mass"] / np.maximum(st["density"], 1e-9), spacing**3
         )[live]
         fluid_normals, facing = r.estimate_fluid_normals(
             x, sim.smoothing_length, phase=phase, volumes=volumes, device=sim.device
         )
         normals = np.where((phase == SOLID)[:, None], st["normals"][live], fluid_normals)
         # Splats of about the particle spacing overlap their neighbours, closing the surface.
-        radii = 0.75 * self._spacing[live]
+        radii = 0.75 * spacing[live]
         rc = cfg.render
         if rc.color_by == "phase":
             colors = r.color_by(phase, "phase")

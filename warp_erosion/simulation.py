@@ -26,6 +26,7 @@ from .kernels import diagnostics as k_diagnostics
 from .kernels import erosion as k_erosion
 from .kernels import forces as k_forces
 from .kernels import integrate as k_integrate
+from .kernels import reorder as k_reorder
 from .scene import Scene
 from .state import FLUID, SOLID, ParticleState
 from .timestep import StepLimits, sound_speed, step_limits
@@ -177,6 +178,20 @@ class Simulation:
         self.max_speed = float(v0.max(initial=0.0))
         self.max_acceleration = float(np.linalg.norm(cfg.simulation.gravity))
         self._choose_time_step(initial=True)
+        self.reorder = True
+        """Gather the particle arrays into cell order at the start of every frame."""
+        self.use_graph = self.device.is_cuda and wp.is_mempool_enabled(self.device)
+        """Replay each frame's steps as a captured CUDA graph (CUDA only)."""
+        self._graph = None
+        self._graph_dt = None
+        self._graph_counts: Counter[str] = Counter()
+        n = self.particle_count
+        self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
+        self._scratch = {
+            dtype: wp.zeros(n, dtype=dtype, device=self.device)
+            for dtype in (wp.vec3, wp.float32, wp.int32, wp.int64)
+        }
+        self.grid.reserve(n)  # so that building it allocates nothing inside a graph capture
         self._initialise()
 
     # ---------------------------------------------------------------------------------------
@@ -294,6 +309,14 @@ class Simulation:
                 "eroded samples become fluid; boundary volumes recomputed"
                 if self.has_erosion
                 else "nothing erodes",
+            ),
+            Pass(
+                "reorder",
+                "frame",
+                "cell_order + gather",
+                self.reorder,
+                "particle arrays gathered into hash-grid cell order each frame"
+                + ("; steps replayed as a CUDA graph" if self.use_graph else ""),
             ),
             Pass(
                 "stability_check",
@@ -507,56 +530,128 @@ class Simulation:
     # Stepping
     # ---------------------------------------------------------------------------------------
 
+    def _step_kernels(self, dt: float) -> None:
+        """The launches of one Velocity Verlet step (paper §3), in order."""
+        s = self.state
+        if self.has_xsph:
+            # The grid and densities are those of the current positions (end of last step).
+            self._launch(
+                "xsph",
+                k_integrate.compute_xsph_velocity,
+                [
+                    self.grid.id,
+                    self.smoothing_length,
+                    self.config.fluid.xsph,
+                    s.mass,
+                    s.positions,
+                    s.velocities,
+                    s.phase,
+                    s.density,
+                    s.xsph_velocity,
+                ],
+            )
+        self._launch(
+            "integrate_positions",
+            self._positions_kernel,
+            [dt, s.phase, s.velocities, s.accelerations, s.xsph_velocity, s.positions],
+        )
+        self._collide_walls()
+        self._build_grid()
+        self._compute_density_pressure()
+        self._compute_accelerations(s.accelerations_new, dt)
+        self._launch(
+            "integrate_velocities",
+            k_integrate.integrate_velocities,
+            [dt, s.phase, s.accelerations_new, s.velocities, s.accelerations],
+        )
+        if self.has_erosion:
+            self._erode(dt)
+
     def step(self) -> None:
         """Advance one Velocity Verlet step of ``dt`` seconds (paper §3)."""
         if self.particle_count:
-            s = self.state
-            dt = self.dt
-            if self.has_xsph:
-                # The grid and densities are those of the current positions (end of last step).
-                self._launch(
-                    "xsph",
-                    k_integrate.compute_xsph_velocity,
-                    [
-                        self.grid.id,
-                        self.smoothing_length,
-                        self.config.fluid.xsph,
-                        s.mass,
-                        s.positions,
-                        s.velocities,
-                        s.phase,
-                        s.density,
-                        s.xsph_velocity,
-                    ],
-                )
-            self._launch(
-                "integrate_positions",
-                self._positions_kernel,
-                [dt, s.phase, s.velocities, s.accelerations, s.xsph_velocity, s.positions],
-            )
-            self._collide_walls()
-            self._build_grid()
-            self._compute_density_pressure()
-            self._compute_accelerations(s.accelerations_new, dt)
-            self._launch(
-                "integrate_velocities",
-                k_integrate.integrate_velocities,
-                [dt, s.phase, s.accelerations_new, s.velocities, s.accelerations],
-            )
-            if self.has_erosion:
-                self._erode(dt)
+            self._step_kernels(self.dt)
         self.step_count += 1
         self.time += self.dt
         if self.step_count % self.check_interval == 0:
             self.check_stability()
+
+    def _replay_steps(self, count: int) -> None:
+        """``count`` steps as replays of one captured CUDA graph (recaptured when dt changes).
+
+        The stability check reads back to the host, which a graph cannot; with graphs it runs
+        once per frame, and the NaN-safe kernels keep a particle that goes bad mid-frame from
+        spreading, so the check still names it.
+        """
+        if self._graph is None or self._graph_dt != self.dt:
+            before = Counter(self.launch_counts)
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._step_kernels(self.dt)
+            self._graph, self._graph_dt = capture.graph, self.dt
+            self._graph_counts = self.launch_counts - before
+            self.launch_counts = before  # capturing ran nothing
+        for _ in range(count):
+            wp.capture_launch(self._graph)
+            self.launch_counts.update(self._graph_counts)
+            self.step_count += 1
+            self.time += self.dt
+
+    def reorder_particles(self) -> None:
+        """Gather every particle array into hash-grid cell order (then rebuild the grid).
+
+        Neighbours in space become neighbours in memory, so the neighbour loops read close
+        addresses. Ids travel with their particles; nothing else observes the order. The data
+        is copied back into the same arrays, so captured graphs stay valid.
+        """
+        if self.particle_count == 0:
+            return
+        s = self.state
+        self._launch("reorder", k_reorder.cell_order, [self.grid.id, self._order])
+        gather = {
+            wp.vec3: k_reorder.gather_vec3,
+            wp.float32: k_reorder.gather_float,
+            wp.int32: k_reorder.gather_int32,
+            wp.int64: k_reorder.gather_int64,
+        }
+        for name in self._REORDERED:
+            array = getattr(s, name)
+            scratch = self._scratch[array.dtype]
+            wp.launch(
+                gather[array.dtype], self.particle_count, [self._order, array, scratch], device=self.device
+            )
+            wp.copy(array, scratch)
+        self._build_grid()
+
+    _REORDERED = (
+        "positions",
+        "velocities",
+        "accelerations",
+        "density",
+        "pressure",
+        "mass",
+        "boundary_mass",
+        "phase",
+        "ids",
+        "normals",
+        "object_id",
+        "critical_stress",
+        "remaining",
+        "shear_stress",
+        "fluid_velocity",
+    )
 
     def advance_frame(self) -> None:
         """Advance one output frame (``steps_per_frame`` steps), detach eroded samples, and
         check stability. With an adaptive time step, dt is chosen first from the current state."""
         if self.frame > 0:
             self._choose_time_step()
-        for _ in range(self.steps_per_frame):
-            self.step()
+        if self.reorder:
+            self.reorder_particles()
+        if self.use_graph and self.particle_count:
+            self._replay_steps(self.steps_per_frame)
+        else:
+            for _ in range(self.steps_per_frame):
+                self.step()
         self.frame += 1
         self.time = self.frame * self.frame_dt  # no drift from summing dt
         if self.has_erosion:
@@ -677,6 +772,14 @@ class Simulation:
         """Stable particle ids, (N,) int64."""
         return self._select("ids", phase)
 
+    def sample_spacing(self) -> np.ndarray:
+        """Spacing [m] of each particle's lattice: the fluid spacing, or its solid's."""
+        spacing = np.full(self.particle_count, self.config.fluid.spacing, np.float32)
+        object_id = self.state.object_id.numpy()
+        for k, obj in enumerate(self.scene.solids):
+            spacing[object_id == k] = obj.config.spacing or self.config.fluid.spacing
+        return spacing
+
     def mass_budget(self) -> MassBudget:
         """Fluid and solid mass [kg] now (see :class:`MassBudget`)."""
         h = self.state.numpy(("mass", "phase", "remaining"))
@@ -760,6 +863,7 @@ class Simulation:
             kind = type(getattr(self, name))
             setattr(self, name, kind(np.asarray(data[name]).item()))
         self._warned_limits = {str(v) for v in np.asarray(data["warned_limits"]).reshape(-1)}
+        self._graph = None
         if self.particle_count:
             self._build_grid()
 
