@@ -111,7 +111,11 @@ def test_fixed_time_step_above_bound_warns_or_refuses(caplog):
 
 
 def test_builtin_scenes_load_and_step(device):
-    for name in ("drop", "dam_break"):
+    from warp_erosion.scene import _scene_dir
+
+    names = sorted(p.stem for p in _scene_dir().glob("*.toml"))
+    assert {"bunny_erosion", "bunny_hard", "bunny_melt", "dam_break", "drop", "sand_castle"} <= set(names)
+    for name in names:
         sim = Simulation(load_scene(name), device)
         sim.step()
         assert np.all(np.isfinite(sim.positions()))
@@ -154,3 +158,14 @@ def test_fast_paths_match_the_plain_path(device, path):
         assert np.abs(a - b).max() < 1e-4, name
     if path == "graph":
         assert fast.launch_counts["fluid_forces"] == plain.launch_counts["fluid_forces"]
+
+
+def test_mesh_block_fills_the_mesh_with_fluid(device):
+    data = copy.deepcopy(BASE)
+    data["domain"]["upper"] = [0.4, 0.4, 0.4]
+    data["fluid"]["block"] = [{"shape": "mesh", "mesh": "sphere", "scale": 0.15,
+                               "translation": [0.2, 0.2, 0.2], "velocity": [0.0, -1.0, 0.0]}]
+    scene = Scene(load_scene_config(data), device=device)
+    volume = 4.0 / 3.0 * np.pi * 0.15**3
+    assert scene.fluid_particle_count * 0.02**3 == pytest.approx(volume, rel=0.03)
+    np.testing.assert_array_equal(scene.particles.velocities[:, 1], -1.0)

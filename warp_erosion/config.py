@@ -92,11 +92,17 @@ class DomainConfig:
 class FluidBlock:
     """``[[fluid.block]]``: a region filled with fluid particles on a cubic lattice."""
 
-    shape: Literal["box", "sphere"] = param("box", "Shape of the region.")
+    shape: Literal["box", "sphere", "mesh"] = param(
+        "box", 'Shape of the region; "mesh" fills a closed mesh (the paper\'s Fig. 6).'
+    )
     lower: Vec3 | None = param(None, 'Lower corner (shape = "box").', "m")
     upper: Vec3 | None = param(None, 'Upper corner (shape = "box").', "m")
     center: Vec3 | None = param(None, 'Centre (shape = "sphere").', "m")
     radius: float | None = param(None, 'Radius (shape = "sphere").', "m", gt=0)
+    mesh: str = param("", 'Built-in mesh name or mesh file (shape = "mesh").')
+    scale: float | Vec3 = param(1.0, 'Scale of the mesh (shape = "mesh").')
+    rotation: Vec3 = param((0.0, 0.0, 0.0), 'Euler XYZ rotation of the mesh (shape = "mesh").', "degrees")
+    translation: Vec3 = param((0.0, 0.0, 0.0), 'Translation of the mesh (shape = "mesh").', "m")
     velocity: Vec3 = param((0.0, 0.0, 0.0), "Initial velocity of every particle in the block.", "m/s")
 
 
@@ -402,9 +408,13 @@ def _validate_block(self: FluidBlock, path: str) -> None:
                     f"{path}.upper = {list(self.upper)}: must exceed lower = {list(self.lower)} "
                     f"on every axis (axis {'xyz'[axis]})"
                 )
-    else:
+    elif self.shape == "sphere":
         if self.center is None or self.radius is None:
             raise SceneError(f"{path}: a sphere block needs both `center` and `radius`")
+    else:
+        if not self.mesh:
+            raise SceneError(f"{path}: a mesh block needs `mesh` (a built-in name or a file)")
+        _check_scale(self.scale, f"{path}.scale")
 
 
 def _validate_solid(self: SolidConfig, path: str) -> None:
@@ -412,10 +422,14 @@ def _validate_solid(self: SolidConfig, path: str) -> None:
         raise SceneError(
             f"{path}.mesh: missing; name a built-in mesh (bunny, sphere, box, torus) or a mesh file"
         )
-    if not isinstance(self.scale, tuple) and not self.scale > 0:
-        raise SceneError(f"{path}.scale = {self.scale!r}: expected a value > 0")
-    if isinstance(self.scale, tuple) and not all(v != 0 for v in self.scale):
-        raise SceneError(f"{path}.scale = {list(self.scale)}: no component may be 0")
+    _check_scale(self.scale, f"{path}.scale")
+
+
+def _check_scale(scale, path: str) -> None:
+    if not isinstance(scale, tuple) and not scale > 0:
+        raise SceneError(f"{path} = {scale!r}: expected a value > 0")
+    if isinstance(scale, tuple) and not all(v != 0 for v in scale):
+        raise SceneError(f"{path} = {list(scale)}: no component may be 0")
 
 
 def _validate_domain(self: DomainConfig, path: str) -> None:

@@ -22,7 +22,7 @@ __all__ = ["BUILTIN_MESHES", "MeshError", "TriangleMesh", "load_mesh"]
 
 logger = logging.getLogger(__name__)
 
-BUILTIN_MESHES = ("bunny", "sphere", "box", "torus")
+BUILTIN_MESHES = ("bunny", "sphere", "box", "torus", "cylinder", "cone")
 """Names :func:`load_mesh` accepts instead of a file.
 
 - ``bunny``: the Stanford bunny shipped with warp-lang (``bunny.usd``, prim ``/root/bunny``),
@@ -30,6 +30,8 @@ BUILTIN_MESHES = ("bunny", "sphere", "box", "torus")
 - ``sphere``: icosphere of radius 1 m (4 subdivisions, 5,120 triangles).
 - ``box``: cube of edge 1 m centred at the origin.
 - ``torus``: major radius 1 m, minor radius 0.25 m, about the z axis (64 x 32 sections).
+- ``cylinder``: radius 0.5 m, height 1 m, centred at the origin, axis along y (64 sections).
+- ``cone``: base radius 0.5 m at y = -0.5, apex at y = +0.5 (64 sections).
 """
 
 TRIMESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
@@ -315,6 +317,14 @@ def _builtin(name: str) -> tuple[np.ndarray, np.ndarray, str]:
         shape = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
     elif name == "box":
         shape = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    elif name in ("cylinder", "cone"):
+        if name == "cylinder":
+            shape = trimesh.creation.cylinder(radius=0.5, height=1.0, sections=64)
+        else:
+            shape = trimesh.creation.cone(radius=0.5, height=1.0, sections=64)
+            shape.apply_translation((0.0, 0.0, -0.5))
+        # trimesh builds them along z; the library is Y-up.
+        shape.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, (1.0, 0.0, 0.0)))
     else:
         shape = trimesh.creation.torus(
             major_radius=1.0, minor_radius=0.25, major_sections=64, minor_sections=32

@@ -33,6 +33,7 @@ from .state import FLUID, SOLID, ParticleSet
 
 log = logging.getLogger(__name__)
 
+
 def _scene_dir() -> Path:
     # Installed as the package warp_erosion.scenes (pip install . and pip install -e . alike).
     from importlib.resources import files
@@ -59,9 +60,17 @@ def fluid_particle_mass(fluid: FluidConfig) -> float:
     return fluid.rest_density / poly6_lattice_sum(fluid.spacing, fluid.smoothing_length)
 
 
-def lattice_in_block(block: FluidBlock, spacing: float) -> np.ndarray:
+def lattice_in_block(block: FluidBlock, spacing: float, device=None, where: str = "") -> np.ndarray:
     """Points of a cubic lattice of ``spacing`` filling the block, half a spacing from its faces
     for a box, centred on the centre for a sphere. Shape (N, 3), float64."""
+    if block.shape == "mesh":
+        try:
+            mesh = load_mesh(
+                block.mesh, scale=block.scale, rotation=block.rotation, translation=block.translation
+            )
+            return sample_volume(mesh, spacing, device=device).points.astype(np.float64)
+        except (MeshError, ValueError) as exc:
+            raise SceneError(f'{where}.mesh = "{block.mesh}": {exc}') from None
     if block.shape == "box":
         lower = np.asarray(block.lower, np.float64)
         upper = np.asarray(block.upper, np.float64)
@@ -77,7 +86,7 @@ def lattice_in_block(block: FluidBlock, spacing: float) -> np.ndarray:
     return grid[inside] + center
 
 
-def fluid_particles(config: SceneConfig) -> ParticleSet:
+def fluid_particles(config: SceneConfig, device=None) -> ParticleSet:
     """The fluid particles of every ``[[fluid.block]]``, checked to lie inside the domain."""
     fluid = config.fluid
     mass = fluid_particle_mass(fluid)
@@ -85,16 +94,17 @@ def fluid_particles(config: SceneConfig) -> ParticleSet:
     upper = np.asarray(config.domain.upper)
     parts = []
     for k, block in enumerate(fluid.block):
-        pts = lattice_in_block(block, fluid.spacing)
         where = f"[fluid.block][{k}]"
+        pts = lattice_in_block(block, fluid.spacing, device, where)
         if len(pts) == 0:
-            size = (
-                f"radius {block.radius}"
-                if block.shape == "sphere"
-                else f"size {list(np.subtract(block.upper, block.lower))}"
-            )
+            if block.shape == "sphere":
+                size = f"radius {block.radius} m"
+            elif block.shape == "box":
+                size = f"size {list(np.subtract(block.upper, block.lower))} m"
+            else:
+                size = f"mesh {block.mesh!r} at scale {block.scale}"
             raise SceneError(
-                f"{where}: the {block.shape} ({size} m) holds no particle at [fluid].spacing = "
+                f"{where}: the {block.shape} ({size}) holds no particle at [fluid].spacing = "
                 f"{fluid.spacing} m; make it larger or the spacing smaller"
             )
         outside = np.any((pts < lower) | (pts > upper), axis=1)
@@ -266,7 +276,7 @@ class Scene:
     def __init__(self, config: SceneConfig, source: Path | None = None, device=None):
         self.config = config
         self.source = source
-        fluid = fluid_particles(config)
+        fluid = fluid_particles(config, device)
         self.fluid_mass = fluid_particle_mass(config.fluid)
         solids, self.solids = solid_particles(config, self.fluid_mass, 0, device)
         fluid = _remove_fluid_in_solids(fluid, self.solids, solids.positions, config.fluid.spacing, device)

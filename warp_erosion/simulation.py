@@ -214,7 +214,8 @@ class Simulation:
                 "setup",
                 "compute_boundary_mass",
                 self.has_solids,
-                f"Akinci boundary volumes of {self.scene.solid_particle_count} solid samples"
+                f"boundary mass of {self.scene.solid_particle_count} solid samples (lattice mass for "
+                "volume samples, Akinci volumes for surface samples)"
                 if self.has_solids
                 else "no solid samples in the scene",
             ),
