@@ -84,7 +84,9 @@ def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu",
                              "--output", str(out), "--quiet", "--frames", "400"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # A CI job started in the background inherits SIGINT ignored.
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     frames_dir = out / "resumable" / "frames"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < 3:
@@ -103,3 +105,20 @@ def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
 
     usd = read_usd_frames(out / "resumable" / "resumable.usdc")
     assert sorted(usd) == list(range(len(frames)))
+
+
+def test_sigterm_stops_like_ctrl_c(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu",
+                             "--output", str(out), "--quiet", "--frames", "400"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    frames_dir = out / "resumable" / "frames"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < 2:
+        time.sleep(0.2)
+    proc.terminate()
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert (out / "resumable" / "checkpoint.npz").is_file()

@@ -8,6 +8,7 @@ no traceback), 3 the simulation blew up, 130 interrupted (finished frames are ke
 from __future__ import annotations
 
 import argparse
+import signal
 import logging
 import sys
 import time
@@ -165,6 +166,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         bar.update(1)
 
+    def _terminate(signum, frame):  # a job scheduler's SIGTERM stops the run like Ctrl-C
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
     code = 0
     status = "done"
     try:
