@@ -78,6 +78,10 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, with_solids: bool, w
         if wp.static(with_walls):
             wall_mask = near_wall_mask(x, domain_lower, domain_upper, h, floor_only)
             planes = near_wall_planes(x, domain_lower, domain_upper, floor_only)
+        # Particles away from every wall (most of them) skip the image loop altogether.
+        wall_loop_end = int(1)
+        if wall_mask != 0:
+            wall_loop_end = 8
         for j in wp.hash_grid_query(grid, x, h):
             phase_j = phase_in[j]
             if phase_j == FLUID:
@@ -85,7 +89,7 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, with_solids: bool, w
                 rho += mass[j] * w_poly6(wp.length_sq(x - x_j), h)
                 if wp.static(with_walls):
                     # Ghosts of j across every combination of the walls near i.
-                    for m in range(1, 8):
+                    for m in range(1, wall_loop_end):
                         if (m & wall_mask) == m:
                             ghost = reflect_position(x_j, m, planes)
                             rho += mass[j] * w_poly6(wp.length_sq(x - ghost), h)
@@ -95,7 +99,7 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, with_solids: bool, w
                     rho += boundary_mass[j] * w_poly6(wp.length_sq(x - x_j), h)
                     if wp.static(with_walls):
                         # Walls mirror the solid too, or a solid touching a wall leaks there.
-                        for m in range(1, 8):
+                        for m in range(1, wall_loop_end):
                             if (m & wall_mask) == m:
                                 ghost = reflect_position(x_j, m, planes)
                                 rho += boundary_mass[j] * w_poly6(wp.length_sq(x - ghost), h)

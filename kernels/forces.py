@@ -127,6 +127,10 @@ def fluid_forces_kernel(
         if wp.static(with_walls):
             wall_mask = near_wall_mask(x, domain_lower, domain_upper, h, floor_only)
             planes = near_wall_planes(x, domain_lower, domain_upper, floor_only)
+        # Particles away from every wall (most of them) skip the image loop altogether.
+        wall_loop_end = int(1)
+        if wall_mask != 0:
+            wall_loop_end = 8
         for j in wp.hash_grid_query(grid, x, h):
             phase_j = phase_in[j]
             x_j = positions_in[j]
@@ -149,7 +153,7 @@ def fluid_forces_kernel(
                         a += (viscosity_coef * lap_w_viscosity(wp.sqrt(r2), h)) * (v_j - v_i)
                 if wp.static(with_walls):
                     # Ghosts of j (i's own included) across every combination of near walls.
-                    for m in range(1, 8):
+                    for m in range(1, wall_loop_end):
                         if (m & wall_mask) == m:
                             r_ghost = x - reflect_position(x_j, m, planes)
                             r2_ghost = wp.dot(r_ghost, r_ghost)
@@ -186,7 +190,7 @@ def fluid_forces_kernel(
                         wp.static(with_artificial_viscosity),
                     )
                     if wp.static(with_walls):
-                        for m in range(1, 8):
+                        for m in range(1, wall_loop_end):
                             if (m & wall_mask) == m:
                                 r_ghost = x - reflect_position(x_j, m, planes)
                                 a += solid_acceleration(

@@ -144,9 +144,9 @@ class FrameRenderer:
         spacing = sim.sample_spacing()
         live = (st["phase"] == FLUID) | (st["phase"] == SOLID)
         x, phase = st["positions"][live], st["phase"][live]
-        volumes = np.where(
-            st["phase"] == FLUID, st["mass"] / np.maximum(st["density"], 1e-9), spacing**3
-        )[live]
+        volumes = np.where(st["phase"] == FLUID, st["mass"] / np.maximum(st["density"], 1e-9), spacing**3)[
+            live
+        ]
         fluid_normals, facing = r.estimate_fluid_normals(
             x, sim.smoothing_length, phase=phase, volumes=volumes, device=sim.device
         )
