@@ -71,8 +71,10 @@ def test_blow_up_stops_with_step_time_and_particle(device):
         sim.advance_frame()
     err = info.value
     assert err.particle == 7 and err.quantity == "non-finite velocity"
-    assert err.step == 10  # the first check, after check_interval steps
-    assert "step 10" in str(err) and "particle 7" in str(err)
+    # The first check comes after check_interval steps; replayed CUDA graphs check per frame.
+    first_check = sim.steps_per_frame if sim.use_graph else 10
+    assert err.step == first_check
+    assert f"step {first_check}" in str(err) and "particle 7" in str(err)
 
 
 def test_runaway_speed_is_a_blow_up(device):
@@ -163,9 +165,26 @@ def test_fast_paths_match_the_plain_path(device, path):
 def test_mesh_block_fills_the_mesh_with_fluid(device):
     data = copy.deepcopy(BASE)
     data["domain"]["upper"] = [0.4, 0.4, 0.4]
-    data["fluid"]["block"] = [{"shape": "mesh", "mesh": "sphere", "scale": 0.15,
-                               "translation": [0.2, 0.2, 0.2], "velocity": [0.0, -1.0, 0.0]}]
+    data["fluid"]["block"] = [
+        {
+            "shape": "mesh",
+            "mesh": "sphere",
+            "scale": 0.15,
+            "translation": [0.2, 0.2, 0.2],
+            "velocity": [0.0, -1.0, 0.0],
+        }
+    ]
     scene = Scene(load_scene_config(data), device=device)
     volume = 4.0 / 3.0 * np.pi * 0.15**3
     assert scene.fluid_particle_count * 0.02**3 == pytest.approx(volume, rel=0.03)
     np.testing.assert_array_equal(scene.particles.velocities[:, 1], -1.0)
+
+
+def test_overflowing_velocity_is_reported_as_non_finite(device):
+    sim = Simulation(_scene(), device)
+    v = sim.state.velocities.numpy()
+    v[5] = (3e38, 3e38, 0.0)  # finite components, but the float32 length overflows
+    sim.state.velocities.assign(v)
+    with pytest.raises(SimulationBlowUp) as info:
+        sim.check_stability()
+    assert info.value.particle == 5 and info.value.quantity == "non-finite velocity"

@@ -389,7 +389,8 @@ def _with_positions(particles, positions: np.ndarray):
 def _simulation_runner(
     scene_dict: dict, device: str, steps: int, warmup: int, positions: np.ndarray | None = None
 ) -> _Runner:
-    """Our solver on the scene, warmed up; a batch is ``steps`` calls of :meth:`Simulation.step`.
+    """Our solver on the scene, warmed up; a batch is :meth:`Simulation.advance_steps` of ``steps``
+    (the production path: cell-order gather, CUDA graph replay where available).
     ``positions`` replaces the scene's initial particles (same mass) when given."""
     from .scene import load_scene
     from .simulation import Simulation
@@ -404,14 +405,12 @@ def _simulation_runner(
     pool_before = _pool_bytes(device)
     with _warnings_of("warp_erosion") as warnings:
         sim = Simulation(scene, device=device)
-        for _ in range(warmup):
-            sim.step()
-        sim.check_stability()  # loads the check kernel outside the timed batches
+        sim.advance_steps(warmup)  # compiles, captures the graph, loads the check kernel
     bytes_pp, memory = _memory_per_particle(device, pool_before, (sim, sim.state), sim.particle_count)
 
-    def batch(step=sim.step) -> None:
-        for _ in range(steps):
-            step()
+    def batch(sim=sim) -> None:
+        # The way frames step: gathered into cell order, replayed as a CUDA graph on CUDA.
+        sim.advance_steps(steps)
 
     def finish(sim=sim) -> float:
         sim.check_stability()

@@ -641,6 +641,19 @@ class Simulation:
         "fluid_velocity",
     )
 
+    def advance_steps(self, count: int) -> None:
+        """Advance ``count`` steps of the current dt the way frames do (cell-order gather
+        first, CUDA graph replay where enabled), then check stability. Frame bookkeeping is not
+        touched: this is for benchmarks and scripted stepping between frames."""
+        if self.reorder:
+            self.reorder_particles()
+        if self.use_graph and self.particle_count:
+            self._replay_steps(count)
+        else:
+            for _ in range(count):
+                self.step()
+        self.check_stability()
+
     def advance_frame(self) -> None:
         """Advance one output frame (``steps_per_frame`` steps), detach eroded samples, and
         check stability. With an adaptive time step, dt is chosen first from the current state."""
@@ -712,23 +725,29 @@ class Simulation:
             return
         h = s.numpy(("positions", "velocities", "accelerations", "density", "phase", "ids"))
         fluid = h["phase"] == FLUID
+        i, quantity, detail = -1, "", ""
         if non_finite:
+            # The kernel also flags a vector whose float32 length overflows: check the same.
+            big = float(np.finfo(np.float32).max)
             for name, label in (
                 ("velocities", "velocity"),
                 ("positions", "position"),
                 ("accelerations", "acceleration"),
                 ("density", "density"),
             ):
-                a = h[name].reshape(len(fluid), -1)
-                bad = fluid & ~np.all(np.isfinite(a), axis=1)
+                a = h[name].reshape(len(fluid), -1).astype(np.float64)
+                with np.errstate(all="ignore"):
+                    size = np.sqrt(np.sum(a * a, axis=1))
+                bad = fluid & (~np.all(np.isfinite(a), axis=1) | ~(size <= big))
                 if bad.any():
                     i = int(np.argmax(bad))
                     quantity = f"non-finite {label}"
                     detail = f"{non_finite} fluid particles have non-finite values"
                     break
-        else:
-            speeds = np.where(fluid, np.linalg.norm(h["velocities"], axis=1), -1.0)
-            i = int(np.argmax(speeds))
+        if i < 0:
+            with np.errstate(all="ignore"):
+                speeds = np.where(fluid, np.linalg.norm(h["velocities"].astype(np.float64), axis=1), -1.0)
+            i = int(np.nanargmax(speeds))
             quantity = "speed"
             detail = f"speed {speeds[i]:.4g} m/s exceeds [simulation].max_speed = {limit:g} m/s"
         pid = int(h["ids"][i])
