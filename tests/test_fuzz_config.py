@@ -11,8 +11,8 @@ or a valid scene.
 
 Inputs that make Scene allocate without bound (a tiny spacing, a huge block) run in a child
 process under a 4 GiB address-space limit, so a bug there fails fast instead of swapping the
-machine. Inputs that still crash are pinned below as ``xfail(strict=True)`` cases with the bug
-named, so the fix turns them into passes (and the strict mark then asks to be removed).
+machine. The crashes this fuzzing found (13 of them, all fixed) are kept below as regression
+tests, each with the bug it found.
 """
 
 from __future__ import annotations
@@ -62,6 +62,8 @@ def _names_a_key(message: str, data: Any) -> bool:
     if match:
         return match.group(1) in TABLES
     keys = list(TOP_KEYS) + ([str(k) for k in data] if isinstance(data, dict) else [])
+    # A key with line breaks or other unprintable characters is named by its repr().
+    keys += [repr(k) for k in data] if isinstance(data, dict) else []
     return any(message.startswith(f"{k}:") or message.startswith(f"{k} =") for k in keys)
 
 
@@ -554,16 +556,10 @@ def test_null_byte_in_a_mesh_name_is_a_clean_error():
 
 
 # --------------------------------------------------------------------------------------------
-# Known bugs, pinned (xfail strict: a fix makes them pass, and the mark must then go)
+# Bugs the fuzzing found (all fixed), kept as regression tests
 # --------------------------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=TypeError,
-    reason="config.from_dict: difflib.get_close_matches(key, ...) on a non-str key raises "
-    "TypeError ('int' object is not iterable) instead of a SceneError",
-)
 def test_non_string_key_in_a_dict_is_a_scene_error():
     with pytest.raises(SceneError):
         load_scene_config({1: 2, **{"fluid": BLOCK}})
@@ -585,12 +581,6 @@ LINE_BREAK_CASES = {
 }
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="config._fmt quotes strings raw (f'\"{value}\"'), and unknown keys, solid names and "
-    "mesh names are pasted in raw: a line break in a TOML string or quoted key makes a "
-    "multi-line message (repr() or an escape would keep it on one line)",
-)
 @pytest.mark.parametrize("case", sorted(LINE_BREAK_CASES))
 def test_line_breaks_in_values_keep_the_message_on_one_line(case):
     data = LINE_BREAK_CASES[case]
@@ -599,11 +589,6 @@ def test_line_breaks_in_values_keep_the_message_on_one_line(case):
     assert_clean_error(info.value, data)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="mesh._read_usd pastes pxr's Tf error text, which spans several lines "
-    "('\\n\\tError in ...'), into the MeshError",
-)
 @pytest.mark.parametrize("suffix", [".usd", ".usda", ".usdc"])
 def test_garbage_usd_files_give_a_one_line_error(tmp_path, suffix):
     path = tmp_path / f"garbage{suffix}"
@@ -613,12 +598,6 @@ def test_garbage_usd_files_give_a_one_line_error(tmp_path, suffix):
     assert_clean_error(info.value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OSError,
-    reason="Path.is_file() / Path.exists() raise OSError(ENAMETOOLONG) for an over-long name "
-    "(config.load_scene_config, mesh._read_source); only ENOENT-like errors are swallowed",
-)
 @pytest.mark.parametrize("where", ["scene file", "solid mesh", "mesh block"])
 def test_overlong_file_names_are_clean_errors(where):
     name = "x" * 5000 + (".toml" if where == "scene file" else ".obj")
@@ -631,12 +610,6 @@ def test_overlong_file_names_are_clean_errors(where):
             Scene(load_scene_config({"fluid": {"block": [{"shape": "mesh", "mesh": name}]}}), device="cpu")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=RecursionError,
-    reason="tomllib raises RecursionError on deeply nested arrays; load_scene_config catches "
-    "only TOMLDecodeError and UnicodeDecodeError",
-)
 def test_deeply_nested_toml_is_a_clean_error(tmp_path):
     path = tmp_path / "deep.toml"
     path.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n", encoding="utf-8")
@@ -644,12 +617,6 @@ def test_deeply_nested_toml_is_a_clean_error(tmp_path):
         load_scene_config(path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=(ZeroDivisionError, OverflowError),
-    reason="scene.poly6_lattice_sum computes h**9 in float64: a valid but extreme h underflows "
-    "to 0 (ZeroDivisionError) or overflows (OverflowError); no limit on h or spacing catches it",
-)
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy's overflow warning, part of the bug
 @pytest.mark.parametrize(
     "fluid", [{"smoothing_ratio": 1e-300}, {"spacing": 1e300}], ids=["tiny smoothing_ratio", "huge spacing"]
@@ -659,13 +626,6 @@ def test_extreme_kernel_sizes_are_clean_errors(fluid):
         Scene(load_scene_config({"fluid": {**BLOCK, **fluid}}), device="cpu")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="[fluid].rest_density only needs > 0: a tiny one (5e-324, or anything below ~1e-38) "
-    "gives fluid particles of mass 0 in float32 (ParticleSet casts the float64 mass), so the "
-    "first density is 0 and the pressure term p/ρ² NaN; found by "
-    "test_sensible_scenes_build_or_fail_with_one_line",
-)
 def test_tiny_rest_density_gives_particles_with_mass():
     data = {"fluid": {**BLOCK, "rest_density": 5e-324}}
     try:
@@ -676,23 +636,17 @@ def test_tiny_rest_density_gives_particles_with_mass():
     assert (scene.particles.mass > 0).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="simulation._grid_dims: ceil((upper - lower) / h) of a domain whose extent overflows "
-    "to inf (lower = -1e308, upper = 1e308 validate: both are finite) raises OverflowError",
-)
 def test_a_huge_domain_is_a_clean_error_for_the_simulation():
     from warp_erosion.simulation import Simulation
 
     data = {"fluid": BLOCK, "domain": {"lower": [-1e308] * 3, "upper": [1e308] * 3}}
-    scene = Scene(load_scene_config(data), device="cpu")  # the scene itself is fine
-    with pytest.raises(SceneError):
-        Simulation(scene, device="cpu")
+    with pytest.raises(SceneError) as info:  # the extent overflows: refused while loading
+        Simulation(Scene(load_scene_config(data), device="cpu"), device="cpu")
+    assert_clean_error(info.value, data)
 
 
 # Valid-but-extreme scenes that may allocate without bound: each runs in a child process under
-# an address-space limit, so a bug fails fast. name → (scene dict, xfail reason or None).
+# an address-space limit, so a bug fails fast. name → (scene dict, the bug it found, or None).
 EXTREME_CASES: dict[str, tuple[dict, str | None]] = {
     "tiny fluid spacing": (
         {"fluid": {**BLOCK, "spacing": 1e-6}},
@@ -785,10 +739,7 @@ def extreme_results() -> dict[str, list[str]]:
 
 @pytest.mark.parametrize(
     "name",
-    [
-        pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=reason) if reason else ())
-        for name, (_, reason) in EXTREME_CASES.items()
-    ],
+    [pytest.param(name) for name in EXTREME_CASES],
 )
 def test_extreme_but_valid_values_give_a_clean_error_or_a_scene(extreme_results, name):
     kind, detail = extreme_results[name]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import tomllib
 import types
 import typing
@@ -23,7 +24,19 @@ Vec3 = tuple[float, float, float]
 
 
 class SceneError(ValueError):
-    """A scene file or scene object is invalid; the message names the key and the value."""
+    """A scene file or scene object is invalid; the message names the key and the value.
+
+    The message is always one line: line breaks from quoted values or from a library's error
+    text are folded into spaces.
+    """
+
+    def __init__(self, message: str):
+        super().__init__(one_line(message))
+
+
+def one_line(text: str) -> str:
+    """``text`` with every run of line breaks (and the indentation after them) made one space."""
+    return re.sub(r"\s*[\r\n]+\s*", " ", str(text)).strip()
 
 
 def param(
@@ -110,10 +123,15 @@ class FluidBlock:
 class FluidConfig:
     """``[fluid]``: the fluid material (one per scene) and where it starts."""
 
-    rest_density: float = param(1000.0, "Rest density ρ0.", "kg/m³", gt=0)
-    spacing: float = param(0.02, "Initial particle spacing of the fluid lattice.", "m", gt=0)
+    rest_density: float = param(1000.0, "Rest density ρ0.", "kg/m³", ge=1e-3, le=1e6)
+    spacing: float = param(0.02, "Initial particle spacing of the fluid lattice.", "m", gt=0, le=100.0)
     smoothing_ratio: float = param(
-        2.0, "Support radius h of the SPH kernels divided by the particle spacing.", "", gt=0
+        2.0,
+        "Support radius h of the SPH kernels divided by the particle spacing (1.2–4 is the "
+        "useful range: ~5 to ~270 neighbours).",
+        "",
+        ge=0.5,
+        le=8.0,
     )
     viscosity: float = param(0.05, "Dynamic viscosity μ (water: 1e-3).", "Pa·s", ge=0)
     artificial_viscosity: float = param(
@@ -173,7 +191,7 @@ class SolidConfig:
 
     mesh: str = param(
         "",
-        "Built-in mesh name (bunny, sphere, box, torus) or a mesh file (OBJ, STL, PLY, GLB, "
+        "Built-in mesh name (bunny, sphere, box, torus, cylinder, cone) or a mesh file (OBJ, STL, PLY, GLB, "
         "USD; `file.usd:/prim/path` picks one prim).",
     )
     name: str = param("", "Name of the object in outputs (default: the mesh name).")
@@ -257,7 +275,15 @@ class SceneConfig:
 
 
 def _fmt(value: Any) -> str:
-    return repr(value) if not isinstance(value, str) else f'"{value}"'
+    if not isinstance(value, str):
+        return repr(value)
+    if value.isprintable():
+        return f'"{value}"'
+    return repr(value)  # escapes line breaks and other control characters
+
+
+def _key_name(key: Any) -> str:
+    return key if isinstance(key, str) and key.isprintable() else repr(key)
 
 
 def _type_name(tp: Any) -> str:
@@ -380,9 +406,9 @@ def from_dict(cls: type, data: dict, path: str = "") -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
         if key not in fields:
-            close = difflib.get_close_matches(key, list(fields), n=1)
+            close = difflib.get_close_matches(key, list(fields), n=1) if isinstance(key, str) else []
             hint = f' (did you mean "{close[0]}"?)' if close else ""
-            where = _key_path(path, key, None)
+            where = _key_path(path, _key_name(key), None)
             valid = ", ".join(fields)
             raise SceneError(f"{where}: unknown key{hint}; valid keys here: {valid}")
     kwargs = {}
@@ -420,9 +446,15 @@ def _validate_block(self: FluidBlock, path: str) -> None:
 def _validate_solid(self: SolidConfig, path: str) -> None:
     if not self.mesh:
         raise SceneError(
-            f"{path}.mesh: missing; name a built-in mesh (bunny, sphere, box, torus) or a mesh file"
+            f"{path}.mesh: missing; name a built-in mesh ({', '.join(_builtin_meshes())}) or a mesh file"
         )
     _check_scale(self.scale, f"{path}.scale")
+
+
+def _builtin_meshes() -> tuple[str, ...]:
+    from .mesh import BUILTIN_MESHES
+
+    return BUILTIN_MESHES
 
 
 def _check_scale(scale, path: str) -> None:
@@ -433,6 +465,12 @@ def _check_scale(scale, path: str) -> None:
 
 
 def _validate_domain(self: DomainConfig, path: str) -> None:
+    extent = [hi - lo for lo, hi in zip(self.lower, self.upper, strict=True)]
+    if not all(math.isfinite(e) for e in extent):
+        raise SceneError(
+            f"{path}.upper = {list(self.upper)}: the domain's extent from lower = "
+            f"{list(self.lower)} overflows; use a domain of sensible size"
+        )
     for axis, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
         if not lo < hi:
             raise SceneError(
@@ -451,7 +489,7 @@ def _check_unique_names(config: SceneConfig) -> None:
     for k, solid in enumerate(config.solid):
         if solid.label in seen:
             raise SceneError(
-                f'[solid][{k}].name = "{solid.label}": already used by [solid]'
+                f"[solid][{k}].name = {_fmt(solid.label)}: already used by [solid]"
                 f"[{seen[solid.label]}]; give each object its own name"
             )
         seen[solid.label] = k
@@ -463,14 +501,21 @@ def load_scene_config(source: str | Path | dict) -> SceneConfig:
         data = source
     else:
         path = Path(source)
-        if not path.is_file():
-            raise SceneError(f"scene file {str(path)!r} does not exist")
+        shown = str(path) if len(str(path)) <= 200 else str(path)[:200] + "…"
         try:
+            if path.is_dir():
+                raise SceneError(f"scene file {shown!r} is a directory; give a .toml file")
+            if not path.is_file():
+                raise SceneError(f"scene file {shown!r} does not exist")
             data = tomllib.loads(path.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as exc:
-            raise SceneError(f"{path}: not valid TOML: {exc}") from None
+            raise SceneError(f"{shown}: not valid TOML: {exc}") from None
         except UnicodeDecodeError:
-            raise SceneError(f"{path}: not a UTF-8 text file") from None
+            raise SceneError(f"{shown}: not a UTF-8 text file") from None
+        except RecursionError:
+            raise SceneError(f"{shown}: not valid TOML: arrays or tables nested too deeply") from None
+        except OSError as exc:
+            raise SceneError(f"scene file {shown!r}: {exc.strerror or exc}") from None
     config = from_dict(SceneConfig, data)
     if not config.fluid.block:
         raise SceneError("[fluid.block]: the scene has no fluid; add at least one [[fluid.block]]")

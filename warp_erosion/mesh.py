@@ -46,7 +46,14 @@ _DEGENERATE_AREA_FRACTION = 1e-12
 
 
 class MeshError(ValueError):
-    """A mesh source that cannot be used: missing file, unknown name, empty or invalid geometry."""
+    """A mesh source that cannot be used: missing file, unknown name, empty or invalid geometry.
+
+    The message is one line (a library's multi-line error text is folded into it)."""
+
+    def __init__(self, message: str):
+        import re
+
+        super().__init__(re.sub(r"\s*[\r\n]+\s*", " ", str(message)).strip())
 
 
 @dataclass(frozen=True, eq=False)

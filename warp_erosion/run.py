@@ -8,8 +8,8 @@ no traceback), 3 the simulation blew up, 130 interrupted (finished frames are ke
 from __future__ import annotations
 
 import argparse
-import signal
 import logging
+import signal
 import sys
 import time
 from pathlib import Path

@@ -23,6 +23,7 @@ from .config import (
     SceneConfig,
     SceneError,
     SolidConfig,
+    _fmt,
     load_scene_config,
 )
 from .kernels import neighbours as k_neighbours
@@ -60,25 +61,51 @@ def fluid_particle_mass(fluid: FluidConfig) -> float:
     return fluid.rest_density / poly6_lattice_sum(fluid.spacing, fluid.smoothing_length)
 
 
+MAX_PARTICLES = 20_000_000
+"""Most particles (or solid samples) one block or object may produce: 1.6e7 particles ran on an
+H100 at ~185 B each; beyond this a scene is refused before anything is allocated."""
+
+
+def _check_count(count: float, where: str, what: str) -> None:
+    if not count <= MAX_PARTICLES:  # also catches inf and NaN
+        raise SceneError(
+            f"{where}: {what} would give ~{count:.3g} particles, more than the limit of "
+            f"{MAX_PARTICLES:.3g}; use a larger spacing or a smaller region"
+        )
+
+
+def _load_placed_mesh(spec, where: str) -> TriangleMesh:
+    try:
+        return load_mesh(spec.mesh, scale=spec.scale, rotation=spec.rotation, translation=spec.translation)
+    except (MeshError, ValueError, OverflowError) as exc:
+        raise SceneError(f"{where}.mesh = {_fmt(spec.mesh)}: {exc}") from None
+    except OSError as exc:
+        raise SceneError(f"{where}.mesh = {_fmt(spec.mesh[:200])}: {exc.strerror or exc}") from None
+
+
 def lattice_in_block(block: FluidBlock, spacing: float, device=None, where: str = "") -> np.ndarray:
     """Points of a cubic lattice of ``spacing`` filling the block, half a spacing from its faces
     for a box, centred on the centre for a sphere. Shape (N, 3), float64."""
     if block.shape == "mesh":
+        mesh = _load_placed_mesh(block, where)
+        extent = np.ptp(mesh.bounds, axis=0)
+        _check_count(float(np.prod(np.ceil(extent / spacing) + 1)), where, "filling the mesh")
         try:
-            mesh = load_mesh(
-                block.mesh, scale=block.scale, rotation=block.rotation, translation=block.translation
-            )
             return sample_volume(mesh, spacing, device=device).points.astype(np.float64)
         except (MeshError, ValueError) as exc:
-            raise SceneError(f'{where}.mesh = "{block.mesh}": {exc}') from None
+            raise SceneError(f"{where}.mesh = {_fmt(block.mesh)}: {exc}") from None
     if block.shape == "box":
         lower = np.asarray(block.lower, np.float64)
         upper = np.asarray(block.upper, np.float64)
-        counts = np.maximum(np.floor((upper - lower) / spacing + 1e-6).astype(int), 0)
+        with np.errstate(all="ignore"):
+            estimate = np.floor((upper - lower) / spacing + 1e-6)
+        _check_count(float(np.prod(np.maximum(estimate, 0.0))), where, "the box")
+        counts = np.maximum(estimate.astype(int), 0)
         axes = [lower[a] + (np.arange(counts[a]) + 0.5) * spacing for a in range(3)]
         grid = np.meshgrid(*axes, indexing="ij")
         return np.stack([g.ravel() for g in grid], axis=1)
     center = np.asarray(block.center, np.float64)
+    _check_count(4.19 * (block.radius / spacing) ** 3, where, "the sphere")
     n = int(math.floor(block.radius / spacing))
     k = np.arange(-n, n + 1) * spacing
     grid = np.stack([g.ravel() for g in np.meshgrid(k, k, k, indexing="ij")], axis=1)
@@ -89,7 +116,6 @@ def lattice_in_block(block: FluidBlock, spacing: float, device=None, where: str 
 def fluid_particles(config: SceneConfig, device=None) -> ParticleSet:
     """The fluid particles of every ``[[fluid.block]]``, checked to lie inside the domain."""
     fluid = config.fluid
-    mass = fluid_particle_mass(fluid)
     lower = np.asarray(config.domain.lower)
     upper = np.asarray(config.domain.upper)
     parts = []
@@ -116,6 +142,7 @@ def fluid_particles(config: SceneConfig, device=None) -> ParticleSet:
                 f"{np.round(bad, 4).tolist()}); move the block or enlarge [domain]"
             )
         n = len(pts)
+        mass = fluid_particle_mass(fluid)
         parts.append(ParticleSet(pts, np.tile(block.velocity, (n, 1)), np.full(n, mass), np.full(n, FLUID)))
     return ParticleSet.concatenate(parts)
 
@@ -149,13 +176,14 @@ def _solid_samples(
     solid: SolidConfig, where: str, fluid: FluidConfig, fluid_mass: float, device
 ) -> tuple[TriangleMesh, np.ndarray, np.ndarray, np.ndarray, float]:
     """Place, load and sample one solid: (mesh, points, normals, depth, sample volume)."""
-    try:
-        mesh = load_mesh(
-            solid.mesh, scale=solid.scale, rotation=solid.rotation, translation=solid.translation
-        )
-    except MeshError as exc:
-        raise SceneError(f'{where}.mesh = "{solid.mesh}": {exc}') from None
+    mesh = _load_placed_mesh(solid, where)
     spacing = solid.spacing or fluid.spacing
+    with np.errstate(all="ignore"):
+        if solid.sampling == "volume":
+            estimate = float(np.prod(np.ceil(np.ptp(mesh.bounds, axis=0) / spacing) + 1))
+        else:
+            estimate = mesh.area / spacing**2
+    _check_count(estimate, where, f"sampling its {solid.sampling} at spacing {spacing:g} m")
     try:
         if solid.sampling == "volume":
             samples = sample_volume(mesh, spacing, device=device)
@@ -166,10 +194,10 @@ def _solid_samples(
             points = surface.points
             volume = mesh.area / max(1, len(points)) * spacing
     except (MeshError, ValueError) as exc:
-        raise SceneError(f'{where}: cannot sample {solid.sampling} of "{solid.mesh}": {exc}') from None
+        raise SceneError(f"{where}: cannot sample {solid.sampling} of {_fmt(solid.mesh)}: {exc}") from None
     if len(points) == 0:
         raise SceneError(
-            f'{where}: sampling the {solid.sampling} of "{solid.mesh}" at spacing '
+            f"{where}: sampling the {solid.sampling} of {_fmt(solid.mesh)} at spacing "
             f"{spacing} m gave no sample; use a smaller spacing or a larger scale"
         )
     wmesh = wp.Mesh(

@@ -97,7 +97,11 @@ def resolve_device(device: str | None) -> str:
 def _grid_dims(lower, upper, h: float, count: int) -> tuple[int, int, int]:
     # Cells of size h over the domain, capped so that the hash table stays ~O(particles).
     cap = max(8, min(128, int(round(2.0 * count ** (1.0 / 3.0))) + 1))
-    return tuple(int(min(cap, max(1, math.ceil((hi - lo) / h)))) for lo, hi in zip(lower, upper, strict=True))
+    dims = []
+    for lo, hi in zip(lower, upper, strict=True):
+        cells = (hi - lo) / h
+        dims.append(cap if not math.isfinite(cells) else int(min(cap, max(1, math.ceil(cells)))))
+    return tuple(dims)
 
 
 class Simulation:
