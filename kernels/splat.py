@@ -434,3 +434,81 @@ def color_field_normals(
     else:
         normals_out[i] = wp.vec3(0.0)
         facing_out[i] = wp.uint8(1)
+
+
+@wp.kernel
+def surface_splats(
+    # Neighbours:
+    grid: wp.uint64,
+    positions: wp.array(dtype=wp.vec3),
+    volumes: wp.array(dtype=float),
+    phase: wp.array(dtype=wp.int32),
+    normals: wp.array(dtype=wp.vec3),
+    # Settings:
+    smoothing_length: float,
+    offset: float,
+    iso: float,
+    per_particle: int,
+    # Out, per_particle entries per particle:
+    positions_out: wp.array(dtype=wp.vec3),
+    normals_out: wp.array(dtype=wp.vec3),
+    valid_out: wp.array(dtype=wp.uint8),
+):
+    """Extra splats for rendering only (the seed paper's last future-work item).
+
+    Around each fluid surface particle (a non-zero ``normals`` entry), ``per_particle`` points
+    start on a ring of radius ``offset`` in its tangent plane and are moved onto the colour-field
+    iso-surface c(p) = Σ_j V_j W_poly6(p - x_j) = ``iso`` by Newton steps along ∇c (to 1%); each
+    gets the outward normal -∇c/|∇c| there. Interior, non-fluid and non-converging points are
+    flagged invalid. The simulation never sees these points.
+    """
+    tid = wp.tid()
+    i = tid // per_particle
+    k = tid - i * per_particle
+    n = normals[i]
+    valid_out[tid] = wp.uint8(0)
+    if phase[i] != FLUID or wp.length_sq(n) < 0.25:
+        return
+    # Tangent basis of the particle's surface.
+    helper = wp.vec3(1.0, 0.0, 0.0)
+    if wp.abs(n[0]) > 0.9:
+        helper = wp.vec3(0.0, 1.0, 0.0)
+    t1 = wp.normalize(wp.cross(n, helper))
+    t2 = wp.cross(n, t1)
+    angle = 2.0 * wp.pi * (float(k) + 0.5) / float(per_particle)
+    x = positions[i]
+    p = x + offset * (wp.cos(angle) * t1 + wp.sin(angle) * t2)
+    h = smoothing_length
+    h2 = h * h
+    c0 = 315.0 / (64.0 * wp.pi * wp.pow(h, 9.0))
+    c1 = -945.0 / (32.0 * wp.pi * wp.pow(h, 9.0))
+    grad = wp.vec3(0.0)
+    converged = int(0)
+    for _step in range(8):
+        c = float(0.0)
+        grad = wp.vec3(0.0)
+        query = wp.hash_grid_query(grid, p, h)
+        j = int(0)
+        while wp.hash_grid_query_next(query, j):
+            if phase[j] != FLUID:
+                continue
+            r = p - positions[j]
+            r2 = wp.length_sq(r)
+            if r2 < h2:
+                q = h2 - r2
+                c += volumes[j] * c0 * q * q * q
+                grad += volumes[j] * c1 * q * q * r
+        g2 = wp.length_sq(grad)
+        if g2 * h2 < 1.0e-6:
+            return
+        if wp.abs(c - iso) < 0.01 * iso:
+            converged = 1
+            break
+        p = p - ((c - iso) / g2) * grad
+    if converged == 0:
+        return  # Newton did not settle: no splat rather than a stray one
+    if wp.length(p - x) > h:
+        return  # wandered off: no splat rather than a stray one
+    positions_out[tid] = p
+    normals_out[tid] = -wp.normalize(grad)
+    valid_out[tid] = wp.uint8(1)

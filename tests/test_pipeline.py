@@ -188,3 +188,16 @@ def test_overflowing_velocity_is_reported_as_non_finite(device):
     with pytest.raises(SimulationBlowUp) as info:
         sim.check_stability()
     assert info.value.particle == 5 and info.value.quantity == "non-finite velocity"
+
+
+def test_fluid_never_starts_within_half_a_spacing_of_a_wall(device):
+    data = copy.deepcopy(BASE)
+    data["domain"]["upper"] = [0.4, 0.4, 0.4]
+    # A sphere resting on the floor: its lattice is not aligned with the walls.
+    data["fluid"]["block"] = [
+        {"shape": "mesh", "mesh": "sphere", "scale": 0.1, "translation": [0.2, 0.103, 0.2]}
+    ]
+    scene = Scene(load_scene_config(data), device=device)
+    assert scene.particles.positions[:, 1].min() >= 0.5 * 0.02 * (1 - 1e-5)
+    sim = Simulation(scene, device)
+    assert sim.density().max() < 1000.0 * 1.01  # no particle meets its own ghost

@@ -311,3 +311,32 @@ def test_camera_look_at_and_framing_keep_points_in_view():
     assert (depth > 0).all() and (u > 0).all() and (u < 160).all() and (v > 0).all() and (v < 90).all()
     with pytest.raises(ValueError, match="parallel"):
         Camera(eye=(0.0, 3.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0)).basis()
+
+
+def test_surface_splats_lie_on_the_colour_field_iso_surface(device):
+    from warp_erosion.render import estimate_fluid_normals, fluid_surface_splats
+
+    spacing, h = 0.02, 0.04
+    k = (np.arange(-6, 7)) * spacing
+    grid = np.stack([g.ravel() for g in np.meshgrid(k, k, k, indexing="ij")], axis=1)
+    ball = grid[np.linalg.norm(grid, axis=1) <= 0.11].astype(np.float32)
+    volume = spacing**3
+    normals, facing = estimate_fluid_normals(ball, h, volumes=volume, device=device)
+    before = ball.copy()
+    points, splat_normals, source = fluid_surface_splats(
+        ball, normals, h, spacing, volumes=volume, per_particle=4, device=device
+    )
+    np.testing.assert_array_equal(ball, before)  # rendering only: the inputs are untouched
+    surface = int((~facing).sum())
+    # Second-layer particles that pass the lenient surface threshold may not reach the
+    # iso-surface within h and get no splat; the outer layer does.
+    assert surface > 100 and len(points) > 0.6 * 4 * surface
+    # The colour field c(p) = Σ V W(p - x_j) at the splats is the iso value 0.5 (float64 check).
+    r2 = np.sum((points[:, None, :].astype(np.float64) - ball[None, :, :]) ** 2, axis=2)
+    c = volume * 315.0 / (64.0 * np.pi * h**9) * np.sum(np.where(r2 < h * h, (h * h - r2) ** 3, 0.0), axis=1)
+    assert np.abs(c - 0.5).max() < 0.02
+    # Outside the particles, pointing outward, each next to the particle it came from.
+    radius = np.linalg.norm(points, axis=1)
+    assert radius.min() > np.linalg.norm(ball[source], axis=1).min()
+    assert np.all(np.sum(splat_normals * points, axis=1) > 0)
+    assert np.all(np.linalg.norm(points - ball[source], axis=1) < h)

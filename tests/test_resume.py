@@ -35,9 +35,24 @@ usd = "resumable.usdc"
 
 
 def _run(scene: Path, out: Path, *args: str, **kw):
-    return subprocess.run([sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu",
-                           "--output", str(out), "--quiet", *args], capture_output=True, text=True,
-                          timeout=300, **kw)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "warp_erosion.run",
+            str(scene),
+            "--device",
+            "cpu",
+            "--output",
+            str(out),
+            "--quiet",
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        **kw,
+    )
 
 
 def _final(out: Path) -> dict:
@@ -82,11 +97,26 @@ def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
     scene = tmp_path / "scene.toml"
     scene.write_text(SCENE)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu",
-                             "--output", str(out), "--quiet", "--frames", "400"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            # A CI job started in the background inherits SIGINT ignored.
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "warp_erosion.run",
+            str(scene),
+            "--device",
+            "cpu",
+            "--output",
+            str(out),
+            "--quiet",
+            "--frames",
+            "400",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # A CI job started in the background inherits SIGINT ignored.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     frames_dir = out / "resumable" / "frames"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < 3:
@@ -111,9 +141,24 @@ def test_sigterm_stops_like_ctrl_c(tmp_path):
     scene = tmp_path / "scene.toml"
     scene.write_text(SCENE)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu",
-                             "--output", str(out), "--quiet", "--frames", "400"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "warp_erosion.run",
+            str(scene),
+            "--device",
+            "cpu",
+            "--output",
+            str(out),
+            "--quiet",
+            "--frames",
+            "400",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     frames_dir = out / "resumable" / "frames"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < 2:

@@ -251,6 +251,14 @@ class RenderConfig:
     target: Vec3 | None = param(None, "Point the camera looks at (default: the domain centre).", "m")
     fov: float = param(40.0, "Vertical field of view.", "degrees", gt=0, le=170)
     light: Vec3 = param((0.3, 0.8, 0.5), "Direction towards the light (world space).")
+    surface_splats: int = param(
+        0,
+        "Extra splats per fluid surface particle, placed on the colour-field iso-surface so a "
+        "coarse fluid renders closed (rendering only; never fed back). 0: none.",
+        "",
+        ge=0,
+        le=16,
+    )
     color_by: Literal["phase", "density", "speed"] = param(
         "phase", "Colour of the splats: by phase (water/solid), by density or by speed."
     )

@@ -160,9 +160,24 @@ class FrameRenderer:
             colors = r.color_by(st["density"][live], "viridis")
         else:
             colors = r.color_by(np.linalg.norm(st["velocities"][live], axis=1), "water")
-        image, _ = self._renderer.render(
-            x, normals, radii, colors, self.camera, self.lights, facing=facing & (phase == FLUID)
-        )
+        facing = facing & (phase == FLUID)
+        if rc.surface_splats:
+            fluid = phase == FLUID
+            extra_x, extra_n, source = r.fluid_surface_splats(
+                x[fluid],
+                normals[fluid],
+                sim.smoothing_length,
+                cfg.fluid.spacing,
+                volumes=volumes[fluid],
+                per_particle=rc.surface_splats,
+                device=sim.device,
+            )
+            x = np.concatenate([x, extra_x])
+            normals = np.concatenate([normals, extra_n])
+            radii = np.concatenate([radii, np.full(len(extra_x), 0.5 * cfg.fluid.spacing, np.float32)])
+            colors = np.concatenate([colors, colors[fluid][source]])
+            facing = np.concatenate([facing, np.zeros(len(extra_x), bool)])
+        image, _ = self._renderer.render(x, normals, radii, colors, self.camera, self.lights, facing=facing)
         pixels = image.numpy()
         path = self.directory / f"frame_{sim.frame:05d}.png"
         self.directory.mkdir(parents=True, exist_ok=True)

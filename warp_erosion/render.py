@@ -42,6 +42,7 @@ __all__ = [
     "coverage_metrics",
     "default_lights",
     "estimate_fluid_normals",
+    "fluid_surface_splats",
     "estimate_splat_radii",
     "raycast_mesh",
     "render_splats",
@@ -543,6 +544,67 @@ def estimate_fluid_normals(
         device=dev,
     )
     return normals.numpy(), facing.numpy().astype(bool)
+
+
+def fluid_surface_splats(
+    positions: Any,
+    normals: Any,
+    smoothing_length: float,
+    spacing: float,
+    phase: Any = None,
+    volumes: Any = None,
+    per_particle: int = 4,
+    iso: float = 0.5,
+    device: wp.DeviceLike = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Extra splats on the fluid's colour-field iso-surface, for rendering only.
+
+    For every fluid particle with a surface normal (from :func:`estimate_fluid_normals`),
+    ``per_particle`` points on a ring of radius spacing/2 around it are projected onto the
+    iso-surface c = ``iso`` (half the interior value of the colour field), so a coarse fluid
+    renders as a closed surface. Inputs are copied; nothing goes back to the simulation.
+
+    Returns:
+        ``(points, normals, source)``: shape (M, 3) float32 each, M ≤ per_particle × surface
+        particles, and the index of the particle each extra splat was made from (shape (M,)),
+        to colour it like its particle.
+    """
+    if int(per_particle) < 1:
+        raise ValueError(f"per_particle must be ≥ 1, got {per_particle!r}")
+    h = float(smoothing_length)
+    dev = wp.get_device(device)
+    count = _count(positions)
+    if count == 0:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
+    pos = _device_array(positions, wp.vec3, dev, "positions")
+    nrm = _device_array(normals, wp.vec3, dev, "normals")
+    phases = np.full(count, int(_phase.FLUID), np.int32) if phase is None else np.asarray(phase, np.int32)
+    vol = _per_splat((0.5 * h) ** 3 if volumes is None else volumes, count, 1, None, "volumes")
+    total = count * int(per_particle)
+    out_p = wp.zeros(total, dtype=wp.vec3, device=dev)
+    out_n = wp.zeros(total, dtype=wp.vec3, device=dev)
+    valid = wp.zeros(total, dtype=wp.uint8, device=dev)
+    grid = _hash_grid(pos, h, dev)
+    wp.launch(
+        _splat.surface_splats,
+        dim=total,
+        inputs=[
+            grid.id,
+            pos,
+            _device_array(vol, wp.float32, dev, "volumes", count),
+            _device_array(phases, wp.int32, dev, "phase", count),
+            nrm,
+            h,
+            0.5 * float(spacing),
+            float(iso),
+            int(per_particle),
+        ],
+        outputs=[out_p, out_n, valid],
+        device=dev,
+    )
+    keep = valid.numpy().astype(bool)
+    source = np.nonzero(keep)[0] // int(per_particle)
+    return out_p.numpy()[keep], out_n.numpy()[keep], source
 
 
 # --------------------------------------------------------------------------------------------------

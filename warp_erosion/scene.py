@@ -113,6 +113,28 @@ def lattice_in_block(block: FluidBlock, spacing: float, device=None, where: str 
     return grid[inside] + center
 
 
+def _clear_of_walls(pts: np.ndarray, config: SceneConfig, where: str) -> np.ndarray:
+    """Drop particles closer than half a spacing to a wall.
+
+    A wall mirrors each particle (ghost particles, kernels/boundary.py); one closer than half a
+    spacing meets its own ghost nearer than any lattice neighbour, reads a spurious density and
+    is blown off the wall (measured: a mesh-filled bunny sitting 6 mm above the floor sprayed
+    its bottom layer across the box). Box blocks start exactly half a spacing in and keep all.
+    """
+    walls = config.domain.walls
+    if walls == "none" or len(pts) == 0:
+        return pts
+    gap = 0.5 * config.fluid.spacing * (1.0 - 1e-6)
+    lower, upper = np.asarray(config.domain.lower), np.asarray(config.domain.upper)
+    if walls == "floor":
+        near = pts[:, 1] - lower[1] < gap
+    else:
+        near = np.any((pts - lower < gap) | (upper - pts < gap), axis=1)
+    if near.any():
+        log.info("%s: dropped %d particles closer than half a spacing to a wall", where, int(near.sum()))
+    return pts[~near]
+
+
 def fluid_particles(config: SceneConfig, device=None) -> ParticleSet:
     """The fluid particles of every ``[[fluid.block]]``, checked to lie inside the domain."""
     fluid = config.fluid
@@ -141,6 +163,7 @@ def fluid_particles(config: SceneConfig, device=None) -> ParticleSet:
                 f"[{list(config.domain.lower)}, {list(config.domain.upper)}] (e.g. at "
                 f"{np.round(bad, 4).tolist()}); move the block or enlarge [domain]"
             )
+        pts = _clear_of_walls(pts, config, where)
         n = len(pts)
         mass = fluid_particle_mass(fluid)
         parts.append(ParticleSet(pts, np.tile(block.velocity, (n, 1)), np.full(n, mass), np.full(n, FLUID)))
