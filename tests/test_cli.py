@@ -94,3 +94,36 @@ print('splat execs', len(m.execs))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert "splat execs 0" in out.stdout, out.stderr
+
+
+def test_ply_export_of_the_solid_samples(tmp_path):
+    scene = tmp_path / "ply.toml"
+    scene.write_text(
+        """
+name = "ply"
+[simulation]
+fps = 50
+[domain]
+upper = [0.3, 0.3, 0.3]
+[fluid]
+spacing = 0.02
+[[fluid.block]]
+lower = [0.0, 0.2, 0.0]
+upper = [0.3, 0.28, 0.3]
+[[solid]]
+name = "ball"
+mesh = "sphere"
+scale = 0.08
+translation = [0.15, 0.1, 0.15]
+[output]
+ply = true
+"""
+    )
+    proc = _run(str(scene), "--frames", "1", "--output", str(tmp_path), "--device", "cpu", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    import trimesh
+
+    cloud = trimesh.load(tmp_path / "ply" / "ball.ply")
+    points = np.asarray(cloud.vertices)
+    assert len(points) > 100
+    assert np.linalg.norm(points - [0.15, 0.1, 0.15], axis=1).max() <= 0.08 + 1e-6

@@ -202,3 +202,32 @@ def test_hardening_raises_critical_stress_with_depth(device):
     assert tau_c[top] == pytest.approx(0.3 + 100.0 * 0.01, abs=1e-4)
     assert tau_c[middle].min() > tau_c[top].max()
     assert tau_c.min() >= 0.3
+
+
+def test_usd_cache_follows_detachment_with_stable_unique_ids(device, tmp_path):
+    from warp_erosion.output import UsdFrameWriter
+    from warp_erosion.usd import read_usd_frames
+
+    sim = Simulation(_scene(SHEAR, device, erosion_rate=400.0, critical_stress=0.2), device)
+    writer = UsdFrameWriter(tmp_path / "erosion.usdc", sim)
+    writer.write(sim)
+    for _ in range(3):
+        sim.advance_frame()
+        writer.write(sim)
+    writer.close()
+    frames = read_usd_frames(tmp_path / "erosion.usdc")
+    assert sorted(frames) == [0, 1, 2, 3]
+    solid0 = set(frames[0]["solid"]["ids"].tolist())
+    for f in frames.values():
+        fluid, solid = f["fluid"]["ids"], f["solid"]["ids"]
+        both = np.concatenate([fluid, solid])
+        assert len(np.unique(both)) == len(both) == sim.particle_count  # unique, none lost
+    moved = set(frames[3]["fluid"]["ids"].tolist()) & solid0
+    assert len(moved) == sim.detached_count > 0  # detached samples moved from solid to fluid
+    # Each frame's points are the simulation's (positions by id at the last frame).
+    st = sim.state.numpy(("positions", "ids", "phase"))
+    order = np.argsort(st["ids"])
+    fluid_last = frames[3]["fluid"]
+    by_id = dict(zip(st["ids"][order].tolist(), st["positions"][order], strict=True))
+    expected = np.array([by_id[i] for i in fluid_last["ids"].tolist()])
+    np.testing.assert_allclose(fluid_last["positions"], expected, atol=1e-6)

@@ -135,9 +135,10 @@ def main(argv: list[str] | None = None) -> int:
     if out_cfg.ply:
         from .sampling import write_ply
 
-        st = sim.state.numpy(("positions", "normals"))
-        for obj in scene.solids:
-            part = slice(obj.first, obj.first + obj.count)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        st = sim.state.numpy(("positions", "normals", "object_id", "phase"))
+        for k, obj in enumerate(scene.solids):  # by object id: the particle order may change
+            part = (st["object_id"] == k) & (st["phase"] == 1)
             extra_files.append(
                 write_ply(out_dir / f"{obj.name}.ply", st["positions"][part], st["normals"][part])
             )
