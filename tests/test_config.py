@@ -87,3 +87,22 @@ def test_cli_bad_input_exits_2_with_one_line_and_no_traceback(tmp_path):
         lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
         assert len(lines) == 1, proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+def test_a_config_built_in_code_is_checked_like_a_file():
+    from warp_erosion.config import FluidBlock, FluidConfig, SceneConfig, SolidConfig
+
+    bad = SceneConfig(
+        fluid=FluidConfig(viscosity=-2.0, block=[FluidBlock(lower=(0, 0, 0), upper=(0.1, 0.1, 0.1))])
+    )
+    with pytest.raises(SceneError, match=r"^\[fluid\]\.viscosity = -2\.0: expected a value ≥ 0$"):
+        Scene(bad)
+    no_mesh = SceneConfig(
+        fluid=FluidConfig(block=[FluidBlock(lower=(0, 0, 0), upper=(0.1, 0.1, 0.1))]), solid=[SolidConfig()]
+    )
+    with pytest.raises(SceneError, match=r"^\[solid\]\[0\]\.mesh: missing"):
+        Scene(no_mesh)
+    good = SceneConfig(
+        fluid=FluidConfig(block=[FluidBlock(shape="sphere", center=(0.5, 0.5, 0.5), radius=0.1)])
+    )
+    assert Scene(good, device="cpu").fluid_particle_count > 0

@@ -503,6 +503,28 @@ def _check_unique_names(config: SceneConfig) -> None:
         seen[solid.label] = k
 
 
+def config_to_dict(config: Any) -> Any:
+    """A config dataclass as the TOML-like dict it would be read from (None fields left out)."""
+    if dataclasses.is_dataclass(config):
+        out = {}
+        for f in dataclasses.fields(config):
+            value = getattr(config, f.name)
+            if value is not None:
+                out[f.name] = config_to_dict(value)
+        return out
+    if isinstance(config, (list, tuple)):
+        return [config_to_dict(v) for v in config]
+    return config
+
+
+def validate_config(config: SceneConfig) -> SceneConfig:
+    """Check a config built in code exactly as a scene file would be checked: the same key
+    paths, limits and messages. Returns a validated copy."""
+    if not isinstance(config, SceneConfig):
+        raise SceneError(f"expected a SceneConfig, got {type(config).__name__}")
+    return load_scene_config(config_to_dict(config))
+
+
 def load_scene_config(source: str | Path | dict) -> SceneConfig:
     """Read and validate a scene from a TOML file path or an already-parsed dict."""
     if isinstance(source, dict):

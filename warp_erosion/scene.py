@@ -25,6 +25,7 @@ from .config import (
     SolidConfig,
     _fmt,
     load_scene_config,
+    validate_config,
 )
 from .kernels import neighbours as k_neighbours
 from .kernels import solids as k_solids
@@ -325,6 +326,8 @@ class Scene:
     """
 
     def __init__(self, config: SceneConfig, source: Path | None = None, device=None):
+        # A config built in code gets the checks a scene file gets (no-op for a loaded one).
+        config = validate_config(config)
         self.config = config
         self.source = source
         fluid = fluid_particles(config, device)
