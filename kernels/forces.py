@@ -211,6 +211,30 @@ def fluid_forces_kernel(
     return compute_fluid_forces
 
 
+@wp.func
+def colour_field(
+    grid: wp.uint64,
+    h: float,
+    mass: wp.array(dtype=float),
+    positions_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    density_in: wp.array(dtype=float),
+    x: wp.vec3,
+) -> wp.vec4:
+    """Colour field at x (paper §3): (n, ∇²c) with n = Σ_j m_j/ρ_j ∇W_poly6 and
+    ∇²c = Σ_j m_j/ρ_j ∇²W_poly6 over fluid neighbours, packed as (n_x, n_y, n_z, ∇²c)."""
+    normal = wp.vec3(0.0)
+    laplacian = float(0.0)
+    for j in wp.hash_grid_query(grid, x, h):
+        if phase_in[j] != FLUID:
+            continue
+        r = x - positions_in[j]
+        volume = mass[j] / density_in[j]
+        normal += volume * grad_w_poly6(r, h)
+        laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
+    return wp.vec4(normal[0], normal[1], normal[2], laplacian)
+
+
 @wp.kernel
 def add_surface_tension(
     # Model:
@@ -232,15 +256,9 @@ def add_surface_tension(
         return
     h = smoothing_length
     x = positions_in[i]
-    normal = wp.vec3(0.0)
-    laplacian = float(0.0)
-    for j in wp.hash_grid_query(grid, x, h):
-        if phase_in[j] != FLUID:
-            continue
-        r = x - positions_in[j]
-        volume = mass[j] / density_in[j]
-        normal += volume * grad_w_poly6(r, h)
-        laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
+    field = colour_field(grid, h, mass, positions_in, phase_in, density_in, x)
+    normal = wp.vec3(field[0], field[1], field[2])
+    laplacian = field[3]
     n_len = wp.length(normal)
     if n_len >= normal_threshold and n_len > 0.0:
         accelerations_out[i] = (
@@ -271,14 +289,8 @@ def compute_colour_field(
         return
     h = smoothing_length
     x = positions_in[i]
-    normal = wp.vec3(0.0)
-    laplacian = float(0.0)
-    for j in wp.hash_grid_query(grid, x, h):
-        if phase_in[j] != FLUID:
-            continue
-        r = x - positions_in[j]
-        volume = mass[j] / density_in[j]
-        normal += volume * grad_w_poly6(r, h)
-        laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
+    field = colour_field(grid, h, mass, positions_in, phase_in, density_in, x)
+    normal = wp.vec3(field[0], field[1], field[2])
+    laplacian = field[3]
     normal_out[i] = normal
     laplacian_out[i] = laplacian

@@ -627,23 +627,7 @@ class Simulation:
             wp.copy(array, scratch)
         self._build_grid()
 
-    _REORDERED = (
-        "positions",
-        "velocities",
-        "accelerations",
-        "density",
-        "pressure",
-        "mass",
-        "boundary_mass",
-        "phase",
-        "ids",
-        "normals",
-        "object_id",
-        "critical_stress",
-        "remaining",
-        "shear_stress",
-        "fluid_velocity",
-    )
+    _REORDERED = ParticleState.PERSISTENT
 
     def advance_steps(self, count: int) -> None:
         """Advance ``count`` steps of the current dt the way frames do (cell-order gather
@@ -821,23 +805,7 @@ class Simulation:
     # Checkpoints
     # ---------------------------------------------------------------------------------------
 
-    _CHECKPOINT_ARRAYS = (
-        "positions",
-        "velocities",
-        "accelerations",
-        "density",
-        "pressure",
-        "mass",
-        "boundary_mass",
-        "phase",
-        "ids",
-        "normals",
-        "object_id",
-        "critical_stress",
-        "remaining",
-        "shear_stress",
-        "fluid_velocity",
-    )
+    _CHECKPOINT_ARRAYS = ParticleState.PERSISTENT
     _CHECKPOINT_SCALARS = (
         "time",
         "step_count",

@@ -128,7 +128,7 @@ class ParticleState:
         self.fluid_velocity = wp.zeros(n, dtype=wp.vec3, device=d)
         self.xsph_velocity = wp.zeros(n, dtype=wp.vec3, device=d)
 
-    ARRAYS = (
+    PERSISTENT = (
         "positions",
         "velocities",
         "accelerations",
@@ -140,9 +140,17 @@ class ParticleState:
         "ids",
         "normals",
         "object_id",
+        "critical_stress",
         "remaining",
         "shear_stress",
+        "fluid_velocity",
     )
+    """Every per-particle array that carries state from one step to the next (the others,
+    ``accelerations_new`` and ``xsph_velocity``, are scratch rewritten each step): what a
+    checkpoint saves and what reordering gathers."""
+
+    ARRAYS = PERSISTENT
+    """The arrays :meth:`numpy` copies by default."""
 
     def numpy(self, names: tuple[str, ...] = ARRAYS) -> dict[str, np.ndarray]:
         """Copy the named arrays to the host."""
