@@ -259,8 +259,10 @@ class RenderConfig:
         ge=0,
         le=16,
     )
-    color_by: Literal["phase", "density", "speed"] = param(
-        "phase", "Colour of the splats: by phase (water/solid), by density or by speed."
+    color_by: Literal["phase", "density", "speed", "erosion"] = param(
+        "phase",
+        'Colour of the splats: by phase (water/solid), by density, by speed, or "erosion" '
+        "(solid samples from intact to used up, fluid by phase).",
     )
 
 

@@ -25,6 +25,8 @@ STATE_ARRAYS = (
     "ids",
     "normals",
     "object_id",
+    "remaining",
+    "shear_stress",
 )
 
 
@@ -140,7 +142,7 @@ class FrameRenderer:
     def write(self, sim) -> Path:
         r = self._render
         cfg = sim.config
-        st = sim.state.numpy(("positions", "velocities", "normals", "density", "phase", "mass"))
+        st = sim.state.numpy(("positions", "velocities", "normals", "density", "phase", "mass", "remaining"))
         spacing = sim.sample_spacing()
         live = (st["phase"] == FLUID) | (st["phase"] == SOLID)
         x, phase = st["positions"][live], st["phase"][live]
@@ -158,8 +160,13 @@ class FrameRenderer:
             colors = r.color_by(phase, "phase")
         elif rc.color_by == "density":
             colors = r.color_by(st["density"][live], "viridis")
-        else:
+        elif rc.color_by == "speed":
             colors = r.color_by(np.linalg.norm(st["velocities"][live], axis=1), "water")
+        else:  # erosion: solids by the fraction of their material gone, fluid by phase
+            colors = r.color_by(phase, "phase")
+            solid = phase == SOLID
+            eroded = 1.0 - np.clip(st["remaining"][live][solid], 0.0, 1.0)
+            colors[solid] = r.color_by(eroded, "erosion", vmin=0.0, vmax=1.0)
         facing = facing & (phase == FLUID)
         if rc.surface_splats:
             fluid = phase == FLUID

@@ -683,6 +683,8 @@ _COLORMAPS: dict[str, np.ndarray] = {
     # Fluid speed: deep water to foam.
     "water": np.array([(0.04, 0.16, 0.4), (0.16, 0.48, 0.8), (0.6, 0.86, 1.0), (1.0, 1.0, 1.0)]),
     "gray": np.array([(0.0, 0.0, 0.0), (1.0, 1.0, 1.0)]),
+    # Erosion of a solid sample: intact sandstone to rust as its material goes.
+    "erosion": np.array([(0.8, 0.7, 0.55), (0.85, 0.45, 0.2), (0.6, 0.1, 0.05)]),
 }
 
 PHASE_COLORS: dict[int, Vec3] = {
@@ -698,7 +700,8 @@ def color_by(
 ) -> np.ndarray:
     """Per-particle colours, shape (N, 3) float32, from a scalar per particle.
 
-    ``cmap`` is one of "viridis" (density), "water" (speed), "coolwarm" (signed fields), "gray", or
+    ``cmap`` is one of "viridis" (density), "water" (speed), "coolwarm" (signed fields), "erosion"
+    (the eroded fraction of solid samples), "gray", or
     "phase" (categorical, :data:`PHASE_COLORS`). Continuous maps stretch [vmin, vmax] (default: the
     data's range) over the map; NaN values are grey.
     """
