@@ -83,10 +83,14 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, with_solids: bool, w
         if wall_mask != 0:
             wall_loop_end = 8
         for j in wp.hash_grid_query(grid, x, h):
+            x_j = positions_in[j]
+            r2 = wp.length_sq(x - x_j)
+            # A wall image of j is never nearer than j itself: a candidate beyond h is skipped.
+            if not (r2 < h * h):
+                continue
             phase_j = phase_in[j]
             if phase_j == FLUID:
-                x_j = positions_in[j]
-                rho += mass[j] * w_poly6(wp.length_sq(x - x_j), h)
+                rho += mass[j] * w_poly6(r2, h)
                 if wp.static(with_walls):
                     # Ghosts of j across every combination of the walls near i.
                     for m in range(1, wall_loop_end):
@@ -95,8 +99,7 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, with_solids: bool, w
                             rho += mass[j] * w_poly6(wp.length_sq(x - ghost), h)
             if wp.static(with_solids):
                 if phase_j == SOLID:
-                    x_j = positions_in[j]
-                    rho += boundary_mass[j] * w_poly6(wp.length_sq(x - x_j), h)
+                    rho += boundary_mass[j] * w_poly6(r2, h)
                     if wp.static(with_walls):
                         # Walls mirror the solid too, or a solid touching a wall leaks there.
                         for m in range(1, wall_loop_end):

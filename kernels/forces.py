@@ -132,16 +132,20 @@ def fluid_forces_kernel(
         if wall_mask != 0:
             wall_loop_end = 8
         for j in wp.hash_grid_query(grid, x, h):
-            phase_j = phase_in[j]
             x_j = positions_in[j]
             r = x - x_j
             r2 = wp.dot(r, r)
+            # A wall image of j is never nearer to i than j itself (both lie inside the box), so
+            # a candidate beyond h contributes nothing, image or not: skip it before any load.
+            if not (r2 < h2):
+                continue
+            phase_j = phase_in[j]
             if phase_j == FLUID:
                 rho_j = density_in[j]
                 pressure_coef = mass[j] * (p_term_i + pressure_in[j] / (rho_j * rho_j))
                 viscosity_coef = viscosity * mass[j] / (rho_i * rho_j)
                 v_j = velocities_in[j] + accelerations_in[j] * dt
-                if j != i and r2 < h2:
+                if j != i:
                     if wp.static(with_artificial_viscosity):
                         pressure_coef_ij = pressure_coef + mass[j] * monaghan_pi(
                             v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h

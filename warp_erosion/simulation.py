@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -152,6 +153,7 @@ class Simulation:
         self.frame = 0
         self.frame_dt = 1.0 / cfg.simulation.fps
         self.launch_counts: Counter[str] = Counter()
+        self._pass_seconds: Counter[str] | None = None  # set while profile_passes() runs
         self.check_interval = 10
         self.detached_count = 0
         self._warned_limits: set[str] = set()
@@ -376,11 +378,38 @@ class Simulation:
 
     def _launch(self, name: str, kernel, inputs: list, dim: int | None = None) -> None:
         self.launch_counts[name] += 1
+        start = self._profile_start()
         wp.launch(kernel, dim=self.particle_count if dim is None else dim, inputs=inputs, device=self.device)
+        self._profile_stop(name, start)
 
     def _build_grid(self) -> None:
         self.launch_counts["neighbour_grid"] += 1
+        start = self._profile_start()
         self.grid.build(self.state.positions, self.smoothing_length)
+        self._profile_stop("neighbour_grid", start)
+
+    def _profile_start(self) -> float | None:
+        if self._pass_seconds is None:
+            return None
+        wp.synchronize_device(self.device)
+        return time.perf_counter()
+
+    def _profile_stop(self, name: str, start: float | None) -> None:
+        if start is not None:
+            wp.synchronize_device(self.device)
+            self._pass_seconds[name] += time.perf_counter() - start
+
+    def profile_passes(self, steps: int = 10) -> dict[str, float]:
+        """Milliseconds per step spent in each pass over ``steps`` plain steps, each pass timed
+        alone (the device is synchronised around it, so the sum exceeds a normal step's time,
+        most on CUDA where launches overlap). For finding where a step's time goes."""
+        self._pass_seconds = Counter()
+        try:
+            for _ in range(steps):
+                self.step()
+            return {k: 1e3 * v / steps for k, v in sorted(self._pass_seconds.items(), key=lambda kv: -kv[1])}
+        finally:
+            self._pass_seconds = None
 
     def _compute_boundary_volume(self) -> None:
         s = self.state
