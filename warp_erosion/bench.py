@@ -83,7 +83,7 @@ __all__ = [
     "write_markdown",
 ]
 
-GROUPS = ("solver", "peer", "paper", "sampling", "render", "usd")
+GROUPS = ("solver", "passes", "peer", "paper", "sampling", "render", "usd")
 LARGEST_CAP = 20_000_000
 """The doubling search for the largest solver that fits stops below this particle count."""
 
@@ -542,6 +542,27 @@ def _largest_that_fits(device: str, start: int) -> tuple[int, str]:
     return largest, f"cap {_count_label(LARGEST_CAP)} reached"
 
 
+def bench_passes(device: str, count: int, steps: int = 5) -> list[BenchRow]:
+    """Where a step's time goes: each pass of the standard scene timed alone
+    (:meth:`Simulation.profile_passes`; the device is synchronised around every pass, so the
+    rows add up to more than a normal step on CUDA, where launches overlap)."""
+    from .scene import load_scene
+    from .simulation import Simulation
+
+    _free()
+    sim = Simulation(load_scene(standard_scene(count)), device=device)
+    sim.advance_steps(2)  # compile and warm up
+    per_pass = sim.profile_passes(steps)
+    total = sum(per_pass.values())
+    rows = [
+        BenchRow("passes", name, sim.particle_count, ms, notes=f"{100 * ms / total:.0f}% of the passes' sum")
+        for name, ms in per_pass.items()
+    ]
+    del sim
+    _free()
+    return rows
+
+
 def bench_paper(device: str, steps: int = 5, repeats: int = 5, warmup: int = 2) -> list[BenchRow]:
     """The seed paper's Table 1 cases on :func:`paper_scene`; ``ratio`` = our steps/s ÷ paper FPS."""
     wp.init()
@@ -804,6 +825,8 @@ def run_benchmarks(device: str, groups=GROUPS, quick: bool = False, full: bool =
             continue
         if group == "solver":
             rows += bench_solver(device, sizes, steps, repeats, find_largest=is_cuda and not quick)
+        elif group == "passes":
+            rows += bench_passes(device, 10**6 if is_cuda else 10**5, steps)
         elif group == "peer":
             rows += bench_peer(device, 10 if is_cuda else steps, repeats)
         elif group == "paper":
