@@ -56,8 +56,9 @@ def erode_solid_samples(
     v_sum = wp.vec3(0.0)
     w_sum = float(0.0)
     for i in wp.hash_grid_query(grid, x, h):
-        if phase_in[i] == FLUID:
-            w = mass[i] / density_in[i] * w_poly6(wp.length_sq(x - positions_in[i]), h)
+        r2 = wp.length_sq(x - positions_in[i])
+        if r2 < h * h and phase_in[i] == FLUID:  # distance first: most candidates are beyond h
+            w = mass[i] / density_in[i] * w_poly6(r2, h)
             v_sum += w * velocities_in[i]
             w_sum += w
     n = normals_in[b]

@@ -230,9 +230,9 @@ def colour_field(
     normal = wp.vec3(0.0)
     laplacian = float(0.0)
     for j in wp.hash_grid_query(grid, x, h):
-        if phase_in[j] != FLUID:
-            continue
         r = x - positions_in[j]
+        if not (wp.dot(r, r) < h * h) or phase_in[j] != FLUID:
+            continue
         volume = mass[j] / density_in[j]
         normal += volume * grad_w_poly6(r, h)
         laplacian += volume * lap_w_poly6(wp.dot(r, r), h)

@@ -88,7 +88,8 @@ def compute_xsph_velocity(
     rho_i = density_in[i]
     dv = wp.vec3(0.0)
     for j in wp.hash_grid_query(grid, x, h):
-        if j != i and phase_in[j] == FLUID:
-            w = w_poly6(wp.length_sq(x - positions_in[j]), h)
+        r2 = wp.length_sq(x - positions_in[j])
+        if j != i and r2 < h * h and phase_in[j] == FLUID:
+            w = w_poly6(r2, h)
             dv += (mass[j] / (0.5 * (rho_i + density_in[j])) * w) * (velocities_in[j] - v_i)
     xsph_velocity_out[i] = epsilon * dv
