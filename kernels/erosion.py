@@ -38,6 +38,7 @@ def erode_solid_samples(
     density_in: wp.array(dtype=float),
     normals_in: wp.array(dtype=wp.vec3),
     object_id_in: wp.array(dtype=wp.int32),
+    exposed_in: wp.array(dtype=wp.int32),
     # State in/out:
     remaining: wp.array(dtype=float),
     # Out:
@@ -46,7 +47,7 @@ def erode_solid_samples(
 ):
     tid = wp.tid()
     b = wp.hash_grid_point_id(grid, tid)
-    if phase_in[b] != SOLID:
+    if phase_in[b] != SOLID or exposed_in[b] == 0:
         return
     rate = erosion_rate[object_id_in[b]]
     if rate <= 0.0:
@@ -92,3 +93,39 @@ def detach_eroded_samples(
     velocities[b] = fluid_velocity_in[b]
     accelerations[b] = wp.vec3(0.0)
     wp.atomic_add(detached_out, 0, 1)
+
+
+@wp.kernel
+def mark_exposed_samples(
+    # Model:
+    grid: wp.uint64,
+    smoothing_length: float,
+    # State in:
+    positions_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    depth_in: wp.array(dtype=float),
+    # State in/out: once exposed, a sample stays exposed.
+    exposed: wp.array(dtype=wp.int32),
+):
+    """Flag the solid samples the fluid can reach: those within h of their mesh's surface, and
+    those with a fluid particle (an eroded sample of the layer above, say) within h.
+
+    Samples deeper than h sit under other samples: no fluid is within their kernel, so the
+    erosion law would give them τ = 0. Skipping them saves the erosion kernel's neighbour loop,
+    which is long in a finely sampled solid (~1,000 candidates per sample in the default scene:
+    it cost as much as the force pass). Run at set-up and after each frame's detachment, so a
+    sample uncovered during a frame starts eroding from the next one.
+    """
+    tid = wp.tid()
+    b = wp.hash_grid_point_id(grid, tid)
+    if phase_in[b] != SOLID or exposed[b] == 1:
+        return
+    h = smoothing_length
+    if depth_in[b] < h:
+        exposed[b] = 1
+        return
+    x = positions_in[b]
+    for i in wp.hash_grid_query(grid, x, h):
+        if wp.length_sq(x - positions_in[i]) < h * h and phase_in[i] == FLUID:
+            exposed[b] = 1
+            return

@@ -273,7 +273,16 @@ def _remove_fluid_in_solids(
     return ParticleSet(
         *(
             getattr(fluid, k)[keep]
-            for k in ("positions", "velocities", "mass", "phase", "normals", "object_id", "critical_stress")
+            for k in (
+                "positions",
+                "velocities",
+                "mass",
+                "phase",
+                "normals",
+                "object_id",
+                "critical_stress",
+                "depth",
+            )
         )
     )
 
@@ -311,6 +320,7 @@ def solid_particles(
                 normals=normals,
                 object_id=np.full(n, k),
                 critical_stress=solid.critical_stress + solid.hardening * depth,
+                depth=depth,
             )
         )
     return ParticleSet.concatenate(parts), objects

@@ -313,7 +313,7 @@ class Simulation:
                 "frame",
                 "detach_eroded_samples",
                 self.has_erosion,
-                "eroded samples become fluid; boundary volumes recomputed"
+                "eroded samples become fluid; boundary volumes recomputed; samples the fluid can now reach marked exposed"
                 if self.has_erosion
                 else "nothing erodes",
             ),
@@ -527,10 +527,19 @@ class Simulation:
                 s.density,
                 s.normals,
                 s.object_id,
+                s.exposed,
                 s.remaining,
                 s.shear_stress,
                 s.fluid_velocity,
             ],
+        )
+
+    def _mark_exposed(self) -> None:
+        s = self.state
+        self._launch(
+            "exposure",
+            k_erosion.mark_exposed_samples,
+            [self.grid.id, self.smoothing_length, s.positions, s.phase, s.depth, s.exposed],
         )
 
     def _detach(self) -> int:
@@ -548,6 +557,7 @@ class Simulation:
             self.detached_count += count
             self._compute_boundary_volume()
             self._compute_density_pressure()
+        self._mark_exposed()
         return count
 
     def _initialise(self) -> None:
@@ -557,6 +567,8 @@ class Simulation:
         self._build_grid()
         if self.has_solids:
             self._compute_boundary_volume()
+        if self.has_erosion:
+            self._mark_exposed()
         self._compute_density_pressure()
         self._compute_accelerations(self.state.accelerations, 0.0)
 

@@ -31,6 +31,7 @@ class ParticleSet:
         normals: surface normals of solid samples (unit), zero for fluid, shape (N, 3).
         object_id: index of the solid object a sample belongs to, -1 for fluid, shape (N,).
         critical_stress: [Pa] erosion threshold τ_c of each solid sample (0 for fluid).
+        depth: [m] depth of each solid sample below its mesh's surface (0 for fluid).
     """
 
     positions: np.ndarray
@@ -40,6 +41,7 @@ class ParticleSet:
     normals: np.ndarray = field(default=None)  # type: ignore[assignment]
     object_id: np.ndarray = field(default=None)  # type: ignore[assignment]
     critical_stress: np.ndarray = field(default=None)  # type: ignore[assignment]
+    depth: np.ndarray = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         n = len(self.positions)
@@ -56,6 +58,9 @@ class ParticleSet:
         if self.critical_stress is None:
             self.critical_stress = np.zeros(n, np.float32)
         self.critical_stress = np.asarray(self.critical_stress, dtype=np.float32).reshape(n)
+        if self.depth is None:
+            self.depth = np.zeros(n, np.float32)
+        self.depth = np.asarray(self.depth, dtype=np.float32).reshape(n)
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -76,6 +81,7 @@ class ParticleSet:
                     "normals",
                     "object_id",
                     "critical_stress",
+                    "depth",
                 )
             )
         )
@@ -98,6 +104,9 @@ class ParticleState:
         normals: unit vec3, surface normals of solid samples.
         object_id: int32, solid object of each sample, -1 for fluid.
         critical_stress: [Pa], float32: erosion threshold τ_c of each solid sample.
+        depth: [m], float32: depth of each solid sample below its mesh's surface.
+        exposed: int32, 1 for solid samples the fluid can reach (within h of the surface, or
+            uncovered by erosion): only those run the erosion law.
         remaining: float32 in [0, 1]: fraction of each solid sample not yet eroded (1 for fluid).
         shear_stress: [Pa], float32: last wall shear stress τ estimated at each solid sample.
         fluid_velocity: [m/s], vec3: Shepard-averaged fluid velocity at each solid sample, the
@@ -123,6 +132,8 @@ class ParticleState:
         self.normals = wp.array(particles.normals, dtype=wp.vec3, device=d)
         self.object_id = wp.array(particles.object_id, dtype=wp.int32, device=d)
         self.critical_stress = wp.array(particles.critical_stress, dtype=float, device=d)
+        self.depth = wp.array(particles.depth, dtype=float, device=d)
+        self.exposed = wp.zeros(n, dtype=wp.int32, device=d)
         self.remaining = wp.array(np.ones(n, np.float32), dtype=float, device=d)
         self.shear_stress = wp.zeros(n, dtype=float, device=d)
         self.fluid_velocity = wp.zeros(n, dtype=wp.vec3, device=d)
@@ -141,6 +152,8 @@ class ParticleState:
         "normals",
         "object_id",
         "critical_stress",
+        "depth",
+        "exposed",
         "remaining",
         "shear_stress",
         "fluid_velocity",
