@@ -41,10 +41,15 @@ from warp_erosion.mesh import BUILTIN_MESHES, MeshError
 from warp_erosion.scene import Scene
 from warp_erosion.state import FLUID, SOLID
 
-# No example database: the runs leave nothing behind in the work tree.
-FAST = settings(max_examples=300, deadline=None, database=None)
+# No example database (the runs leave nothing behind in the work tree) and derandomized: CI
+# runs the same examples every time, so a new finding shows up here, not as a flaky CI run.
+FAST = settings(max_examples=300, deadline=None, database=None, derandomize=True)
 SCENES = settings(
-    max_examples=120, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
+    max_examples=120,
+    deadline=None,
+    database=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
 )
 
 TABLES = {t.path: t for t in collect_tables() if t.path}  # "fluid", "fluid.block", "solid", ...

@@ -293,7 +293,9 @@ def _fmt(value: Any) -> str:
 
 
 def _key_name(key: Any) -> str:
-    return key if isinstance(key, str) and key.isprintable() else repr(key)
+    # Empty, blank-edged or unprintable keys are shown quoted, so the message still names them.
+    plain = isinstance(key, str) and key and key.isprintable() and key.strip() == key
+    return key if plain else repr(key)
 
 
 def _type_name(tp: Any) -> str:
