@@ -92,7 +92,8 @@ def test_hard_object_launches_no_erosion_kernel(device):
     hard = Simulation(_scene(SLAB, device, erosion_rate=0.0), device)
     soft = Simulation(_scene(SLAB, device), device)
     for sim in (hard, soft):
-        sim.step()
+        for _ in range(soft.erosion_interval):  # the law is applied once per interval
+            sim.step()
     assert "erosion" not in hard.launch_counts and soft.launch_counts["erosion"] == 1
     plan = {p.name: p for p in hard.plan()}
     assert not plan["erosion"].enabled and "erosion_rate = 0" in plan["erosion"].reason
@@ -132,6 +133,7 @@ SHEAR = {
 def test_erosion_follows_the_excess_shear_stress_law(device):
     scene = _scene(SHEAR, device)
     sim = Simulation(scene, device)
+    sim.erosion_interval = 1
     sim.step()  # τ of the first step is recorded with the erosion it caused
     st = sim.state.numpy(("remaining", "shear_stress", "phase"))
     solid = st["phase"] == SOLID
@@ -231,3 +233,17 @@ def test_usd_cache_follows_detachment_with_stable_unique_ids(device, tmp_path):
     by_id = dict(zip(st["ids"][order].tolist(), st["positions"][order], strict=True))
     expected = np.array([by_id[i] for i in fluid_last["ids"].tolist()])
     np.testing.assert_allclose(fluid_last["positions"], expected, atol=1e-6)
+
+
+def test_erosion_interval_erodes_over_each_whole_frame(device):
+    """Applied every 4 steps (the rest at the frame's end) or every step, the law erodes the
+    same over a frame to first order: the totals agree within a few percent."""
+    totals = []
+    for interval in (1, 4):
+        sim = Simulation(_scene(SHEAR, device), device)
+        sim.erosion_interval = interval
+        sim.run(frames=2)
+        st = sim.state.numpy(("remaining", "phase"))
+        totals.append(float((1.0 - st["remaining"][st["phase"] == SOLID]).sum()))
+    assert totals[0] > 0
+    assert totals[1] == pytest.approx(totals[0], rel=0.05)

@@ -190,6 +190,14 @@ class Simulation:
         """Replay each frame's steps as a captured CUDA graph (CUDA only)."""
         self._graph = None
         self._graph_dt = None
+        self._graph_block = 1
+        self.erosion_interval = 4
+        """Steps between applications of the erosion law (each over the time since the last):
+        erosion is slow next to a time step (a sample wears away over tens of milliseconds at
+        least), and the erosion pass costs about a force pass in a finely sampled solid. Each
+        frame starts a new interval and ends with the rest applied, so every frame erodes over
+        exactly its duration, on the plain and the graph path alike. 1 applies it every step."""
+        self._erosion_pending = 0
         self._graph_counts: Counter[str] = Counter()
         n = self.particle_count
         self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
@@ -304,7 +312,7 @@ class Simulation:
                 "step",
                 "erode_solid_samples",
                 self.has_erosion,
-                f"excess shear stress on {', '.join(erodible)}"
+                f"excess shear stress on {', '.join(erodible)}, applied every {self.erosion_interval} steps"
                 if self.has_erosion
                 else ("no solids" if not self.has_solids else "every [[solid]] has erosion_rate = 0"),
             ),
@@ -534,6 +542,12 @@ class Simulation:
             ],
         )
 
+    def _flush_erosion(self) -> None:
+        """Apply the erosion of the steps since the last application (end of a frame)."""
+        if self._erosion_pending and self.particle_count:
+            self._erode(self._erosion_pending * self.dt)
+        self._erosion_pending = 0
+
     def _mark_exposed(self) -> None:
         s = self.state
         self._launch(
@@ -576,8 +590,9 @@ class Simulation:
     # Stepping
     # ---------------------------------------------------------------------------------------
 
-    def _step_kernels(self, dt: float) -> None:
-        """The launches of one Velocity Verlet step (paper §3), in order."""
+    def _step_kernels(self, dt: float, erosion_dt: float = 0.0) -> None:
+        """The launches of one Velocity Verlet step (paper §3), in order; with ``erosion_dt``
+        > 0 the step ends with the erosion law applied over that much time."""
         s = self.state
         if self.has_xsph:
             # The grid and densities are those of the current positions (end of last step).
@@ -610,13 +625,19 @@ class Simulation:
             k_integrate.integrate_velocities,
             [dt, s.phase, s.accelerations_new, s.velocities, s.accelerations],
         )
-        if self.has_erosion:
-            self._erode(dt)
+        if erosion_dt > 0.0:
+            self._erode(erosion_dt)
 
     def step(self) -> None:
         """Advance one Velocity Verlet step of ``dt`` seconds (paper §3)."""
+        erosion_dt = 0.0
+        if self.has_erosion:
+            self._erosion_pending += 1
+            if self._erosion_pending >= self.erosion_interval:
+                erosion_dt = self._erosion_pending * self.dt
+                self._erosion_pending = 0
         if self.particle_count:
-            self._step_kernels(self.dt)
+            self._step_kernels(self.dt, erosion_dt)
         self.step_count += 1
         self.time += self.dt
         if self.step_count % self.check_interval == 0:
@@ -629,18 +650,28 @@ class Simulation:
         once per frame, and the NaN-safe kernels keep a particle that goes bad mid-frame from
         spreading, so the check still names it.
         """
-        if self._graph is None or self._graph_dt != self.dt:
+        # With erosion a graph holds one erosion interval: its steps, the law applied at the end.
+        block = self.erosion_interval if self.has_erosion else 1
+        if self.has_erosion and (self._erosion_pending != 0 or count < block or block == 1):
+            for _ in range(count):  # no whole interval to replay: the plain path
+                self.step()
+            return
+        if self._graph is None or self._graph_dt != self.dt or self._graph_block != block:
             before = Counter(self.launch_counts)
             with wp.ScopedCapture(device=self.device) as capture:
-                self._step_kernels(self.dt)
-            self._graph, self._graph_dt = capture.graph, self.dt
+                for k in range(block):
+                    erosion_dt = block * self.dt if self.has_erosion and k == block - 1 else 0.0
+                    self._step_kernels(self.dt, erosion_dt)
+            self._graph, self._graph_dt, self._graph_block = capture.graph, self.dt, block
             self._graph_counts = self.launch_counts - before
             self.launch_counts = before  # capturing ran nothing
-        for _ in range(count):
+        for _ in range(count // block):
             wp.capture_launch(self._graph)
             self.launch_counts.update(self._graph_counts)
-            self.step_count += 1
-            self.time += self.dt
+            self.step_count += block
+            self.time += block * self.dt
+        for _ in range(count % block):
+            self.step()
 
     def reorder_particles(self) -> None:
         """Gather every particle array into hash-grid cell order (then rebuild the grid).
@@ -681,6 +712,8 @@ class Simulation:
         else:
             for _ in range(count):
                 self.step()
+        if self.has_erosion:
+            self._flush_erosion()
         self.check_stability()
 
     def advance_frame(self) -> None:
@@ -698,6 +731,7 @@ class Simulation:
         self.frame += 1
         self.time = self.frame * self.frame_dt  # no drift from summing dt
         if self.has_erosion:
+            self._flush_erosion()
             self._detach()
         self.check_stability()
 
