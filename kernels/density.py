@@ -88,24 +88,21 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, with_solids: bool, w
             # A wall image of j is never nearer than j itself: a candidate beyond h is skipped.
             if not (r2 < h * h):
                 continue
+            # What j lends the density: a fluid particle its mass, a solid sample its boundary mass.
             phase_j = phase_in[j]
+            lent = float(0.0)
             if phase_j == FLUID:
-                rho += mass[j] * w_poly6(r2, h)
-                if wp.static(with_walls):
-                    # Ghosts of j across every combination of the walls near i.
-                    for m in range(1, wall_loop_end):
-                        if (m & wall_mask) == m:
-                            ghost = reflect_position(x_j, m, planes)
-                            rho += mass[j] * w_poly6(wp.length_sq(x - ghost), h)
+                lent = mass[j]
             if wp.static(with_solids):
                 if phase_j == SOLID:
-                    rho += boundary_mass[j] * w_poly6(r2, h)
-                    if wp.static(with_walls):
-                        # Walls mirror the solid too, or a solid touching a wall leaks there.
-                        for m in range(1, wall_loop_end):
-                            if (m & wall_mask) == m:
-                                ghost = reflect_position(x_j, m, planes)
-                                rho += boundary_mass[j] * w_poly6(wp.length_sq(x - ghost), h)
+                    lent = boundary_mass[j]
+            rho += lent * w_poly6(r2, h)
+            if wp.static(with_walls):
+                # Its images across every combination of the walls near i: the walls mirror
+                # solids too, or a solid touching a wall leaks there.
+                for m in range(1, wall_loop_end):
+                    if (m & wall_mask) == m:
+                        rho += lent * w_poly6(wp.length_sq(x - reflect_position(x_j, m, planes)), h)
         p = float(0.0)
         if wp.static(is_tait):
             p = pressure_tait(rho, rest_density, eos_a)

@@ -180,36 +180,21 @@ def fluid_forces_kernel(
             if wp.static(with_solids):
                 if phase_j == SOLID:
                     psi = boundary_mass[j]
-                    a += solid_acceleration(
-                        r,
-                        h,
-                        psi,
-                        p_term_i,
-                        v_i,
-                        rho_i,
-                        rest_density,
-                        boundary_viscosity,
-                        artificial_viscosity,
-                        sound_speed,
-                        wp.static(with_artificial_viscosity),
-                    )
-                    if wp.static(with_walls):
-                        for m in range(1, wall_loop_end):
-                            if (m & wall_mask) == m:
-                                r_ghost = x - reflect_position(x_j, m, planes)
-                                a += solid_acceleration(
-                                    r_ghost,
-                                    h,
-                                    psi,
-                                    p_term_i,
-                                    v_i,
-                                    rho_i,
-                                    rest_density,
-                                    boundary_viscosity,
-                                    artificial_viscosity,
-                                    sound_speed,
-                                    wp.static(with_artificial_viscosity),
-                                )
+                    for m in range(0, wall_loop_end):  # the sample (m = 0) and its wall images
+                        if (m & wall_mask) == m:
+                            a += solid_acceleration(
+                                x - reflect_position(x_j, m, planes),
+                                h,
+                                psi,
+                                p_term_i,
+                                v_i,
+                                rho_i,
+                                rest_density,
+                                boundary_viscosity,
+                                artificial_viscosity,
+                                sound_speed,
+                                wp.static(with_artificial_viscosity),
+                            )
         accelerations_out[i] = a
 
     return compute_fluid_forces
