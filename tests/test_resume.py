@@ -93,7 +93,8 @@ def test_resume_refuses_a_changed_scene_and_a_missing_checkpoint(tmp_path):
     assert proc.returncode == 2 and "different scene" in proc.stderr
 
 
-def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
+def _start_long_run(tmp_path, frames_to_wait_for: int):
+    """A 400-frame run in a child process, returned once it has written that many frames."""
     scene = tmp_path / "scene.toml"
     scene.write_text(SCENE)
     out = tmp_path / "out"
@@ -119,8 +120,13 @@ def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
     )
     frames_dir = out / "resumable" / "frames"
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < 3:
+    while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < frames_to_wait_for:
         time.sleep(0.2)
+    return proc, out, frames_dir
+
+
+def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
+    proc, out, frames_dir = _start_long_run(tmp_path, 3)
     os.kill(proc.pid, signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
@@ -138,31 +144,7 @@ def test_ctrl_c_keeps_finished_frames_readable(tmp_path):
 
 
 def test_sigterm_stops_like_ctrl_c(tmp_path):
-    scene = tmp_path / "scene.toml"
-    scene.write_text(SCENE)
-    out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "warp_erosion.run",
-            str(scene),
-            "--device",
-            "cpu",
-            "--output",
-            str(out),
-            "--quiet",
-            "--frames",
-            "400",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    frames_dir = out / "resumable" / "frames"
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(frames_dir.glob("frame_*.npz"))) < 2:
-        time.sleep(0.2)
+    proc, out, frames_dir = _start_long_run(tmp_path, 2)
     proc.terminate()
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
