@@ -493,6 +493,20 @@ def estimate_splat_radii(
     return wp.array(out, dtype=wp.float32, device=dev) if as_warp else out
 
 
+def _fluid_arrays(positions: Any, phase: Any, volumes: Any, h: float, count: int, dev: wp.Device):
+    """Device positions, volumes (default (h/2)³) and phases (default all fluid) of a particle
+    set, with a hash grid of cell h over it: the inputs of the colour-field kernels."""
+    pos = _device_array(positions, wp.vec3, dev, "positions")
+    phases = np.full(count, int(_phase.FLUID), np.int32) if phase is None else np.asarray(phase, np.int32)
+    vol = _per_splat((0.5 * h) ** 3 if volumes is None else volumes, count, 1, None, "volumes")
+    return (
+        pos,
+        _device_array(vol, wp.float32, dev, "volumes", count),
+        _device_array(phases, wp.int32, dev, "phase", count),
+        _hash_grid(pos, h, dev),
+    )
+
+
 def estimate_fluid_normals(
     positions: Any,
     smoothing_length: float,
@@ -523,20 +537,17 @@ def estimate_fluid_normals(
     count = _count(positions)
     if count == 0:
         return np.zeros((0, 3), np.float32), np.zeros(0, bool)
-    pos = _device_array(positions, wp.vec3, dev, "positions")
-    phases = np.full(count, int(_phase.FLUID), np.int32) if phase is None else np.asarray(phase, np.int32)
-    vol = _per_splat((h / 2.0) ** 3 if volumes is None else volumes, count, 1, None, "volumes")
+    pos, vol, phases, grid = _fluid_arrays(positions, phase, volumes, h, count, dev)
     normals = wp.zeros(count, dtype=wp.vec3, device=dev)
     facing = wp.zeros(count, dtype=wp.uint8, device=dev)
-    grid = _hash_grid(pos, h, dev)
     wp.launch(
         _splat.color_field_normals,
         dim=count,
         inputs=[
             grid.id,
             pos,
-            _device_array(vol, wp.float32, dev, "volumes", count),
-            _device_array(phases, wp.int32, dev, "phase", count),
+            vol,
+            phases,
             h,
             float(surface_threshold),
         ],
@@ -576,23 +587,20 @@ def fluid_surface_splats(
     count = _count(positions)
     if count == 0:
         return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros(0, np.int64)
-    pos = _device_array(positions, wp.vec3, dev, "positions")
+    pos, vol, phases, grid = _fluid_arrays(positions, phase, volumes, h, count, dev)
     nrm = _device_array(normals, wp.vec3, dev, "normals")
-    phases = np.full(count, int(_phase.FLUID), np.int32) if phase is None else np.asarray(phase, np.int32)
-    vol = _per_splat((0.5 * h) ** 3 if volumes is None else volumes, count, 1, None, "volumes")
     total = count * int(per_particle)
     out_p = wp.zeros(total, dtype=wp.vec3, device=dev)
     out_n = wp.zeros(total, dtype=wp.vec3, device=dev)
     valid = wp.zeros(total, dtype=wp.uint8, device=dev)
-    grid = _hash_grid(pos, h, dev)
     wp.launch(
         _splat.surface_splats,
         dim=total,
         inputs=[
             grid.id,
             pos,
-            _device_array(vol, wp.float32, dev, "volumes", count),
-            _device_array(phases, wp.int32, dev, "phase", count),
+            vol,
+            phases,
             nrm,
             h,
             0.5 * float(spacing),
