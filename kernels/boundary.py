@@ -27,6 +27,7 @@ import functools
 
 import warp as wp
 
+from .neighbours import CellGrid, cell_query, query_row
 from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
@@ -128,7 +129,7 @@ def collide_walls_kernel(floor_only: bool):
 @wp.kernel
 def compute_boundary_mass(
     # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     smoothing_length: float,
     rest_density: float,
     akinci: wp.array(dtype=wp.int32),  # per object: 1 for a single sampled layer, 0 for a volume
@@ -150,8 +151,7 @@ def compute_boundary_mass(
     on a volume-sampled slab started 4.5% over ρ0 and boiled), so its samples lend the mass of
     the fluid lattice they replace, ``Ψ_b = m_b``: the solid is frozen fluid.
     """
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = grid.order[wp.tid()]
     if phase_in[i] != SOLID:
         boundary_mass_out[i] = 0.0
         return
@@ -161,7 +161,11 @@ def compute_boundary_mass(
     x = positions_in[i]
     h = smoothing_length
     s = float(0.0)
-    for j in wp.hash_grid_query(grid, x, h):
-        if phase_in[j] == SOLID:
-            s += w_poly6(wp.length_sq(x - positions_in[j]), h)
+    q = cell_query(grid, x, h)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            j = grid.order[k]
+            if phase_in[j] == SOLID:
+                s += w_poly6(wp.length_sq(x - positions_in[j]), h)
     boundary_mass_out[i] = rest_density / s

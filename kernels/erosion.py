@@ -15,6 +15,7 @@ particle, keeping its mass, and moves off with the local fluid velocity (the She
 
 import warp as wp
 
+from .neighbours import CellGrid, cell_query, query_row
 from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
@@ -24,7 +25,7 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def erode_solid_samples(
     # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     smoothing_length: float,
     dt: float,
     viscosity: float,
@@ -45,8 +46,7 @@ def erode_solid_samples(
     shear_stress_out: wp.array(dtype=float),
     fluid_velocity_out: wp.array(dtype=wp.vec3),
 ):
-    tid = wp.tid()
-    b = wp.hash_grid_point_id(grid, tid)
+    b = grid.order[wp.tid()]
     if phase_in[b] != SOLID or exposed_in[b] == 0:
         return
     rate = erosion_rate[object_id_in[b]]
@@ -56,12 +56,16 @@ def erode_solid_samples(
     x = positions_in[b]
     v_sum = wp.vec3(0.0)
     w_sum = float(0.0)
-    for i in wp.hash_grid_query(grid, x, h):
-        r2 = wp.length_sq(x - positions_in[i])
-        if r2 < h * h and phase_in[i] == FLUID:  # distance first: most candidates are beyond h
-            w = mass[i] / density_in[i] * w_poly6(r2, h)
-            v_sum += w * velocities_in[i]
-            w_sum += w
+    q = cell_query(grid, x, h)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            i = grid.order[k]
+            r2 = wp.length_sq(x - positions_in[i])
+            if r2 < h * h and phase_in[i] == FLUID:  # distance first: most candidates are beyond h
+                w = mass[i] / density_in[i] * w_poly6(r2, h)
+                v_sum += w * velocities_in[i]
+                w_sum += w
     n = normals_in[b]
     v_t = v_sum - wp.dot(v_sum, n) * n
     tau = viscosity * wp.length(v_t) / (0.5 * h)
@@ -98,7 +102,7 @@ def detach_eroded_samples(
 @wp.kernel
 def mark_exposed_samples(
     # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     smoothing_length: float,
     # State in:
     positions_in: wp.array(dtype=wp.vec3),
@@ -116,8 +120,7 @@ def mark_exposed_samples(
     it cost as much as the force pass). Run at set-up and after each frame's detachment, so a
     sample uncovered during a frame starts eroding from the next one.
     """
-    tid = wp.tid()
-    b = wp.hash_grid_point_id(grid, tid)
+    b = grid.order[wp.tid()]
     if phase_in[b] != SOLID or exposed[b] == 1:
         return
     h = smoothing_length
@@ -125,7 +128,11 @@ def mark_exposed_samples(
         exposed[b] = 1
         return
     x = positions_in[b]
-    for i in wp.hash_grid_query(grid, x, h):
-        if wp.length_sq(x - positions_in[i]) < h * h and phase_in[i] == FLUID:
-            exposed[b] = 1
-            return
+    q = cell_query(grid, x, h)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            i = grid.order[k]
+            if wp.length_sq(x - positions_in[i]) < h * h and phase_in[i] == FLUID:
+                exposed[b] = 1
+                return

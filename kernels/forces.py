@@ -20,6 +20,7 @@ import functools
 import warp as wp
 
 from .boundary import near_wall_mask, near_wall_planes, reflect_position, reflect_velocity, wall_mode
+from .neighbours import CellGrid, cell_query, query_row
 from .phase import FLUID, SOLID
 from .smoothing import grad_w_poly6, grad_w_spiky, lap_w_poly6, lap_w_viscosity
 
@@ -87,7 +88,7 @@ def fluid_forces_kernel(
     @wp.kernel(module="unique")
     def compute_fluid_forces(
         # Model:
-        grid: wp.uint64,
+        grid: CellGrid,
         smoothing_length: float,
         rest_density: float,
         viscosity: float,
@@ -95,32 +96,29 @@ def fluid_forces_kernel(
         sound_speed: float,
         boundary_viscosity: float,
         gravity: wp.vec3,
-        dt: float,
-        mass: wp.array(dtype=float),
-        boundary_mass: wp.array(dtype=float),
         domain_lower: wp.vec3,
         domain_upper: wp.vec3,
-        # State in:
-        positions_in: wp.array(dtype=wp.vec3),
-        velocities_in: wp.array(dtype=wp.vec3),
-        accelerations_in: wp.array(dtype=wp.vec3),
-        phase_in: wp.array(dtype=wp.int32),
-        density_in: wp.array(dtype=float),
-        pressure_in: wp.array(dtype=float),
+        # In, slot order (density.gather_sorted_particles, compute_density_pressure):
+        points_in: wp.array(dtype=wp.vec4),  # position, lent mass (m_j, or Ψ_b of a solid)
+        motion_in: wp.array(dtype=wp.vec4),  # predicted velocity, phase
+        terms_in: wp.array(dtype=wp.vec2),  # p/ρ², ρ of a fluid particle
         # State out:
         accelerations_out: wp.array(dtype=wp.vec3),
     ):
-        tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
-        if phase_in[i] != FLUID:
+        k = wp.tid()
+        i = grid.order[k]
+        m4 = motion_in[k]
+        if int(m4[3]) != FLUID:
             accelerations_out[i] = wp.vec3(0.0)
             return
         h = smoothing_length
         h2 = h * h
-        x = positions_in[i]
-        rho_i = density_in[i]
-        p_term_i = pressure_in[i] / (rho_i * rho_i)
-        v_i = velocities_in[i] + accelerations_in[i] * dt
+        p4 = points_in[k]
+        x = wp.vec3(p4[0], p4[1], p4[2])
+        terms_i = terms_in[k]
+        p_term_i = terms_i[0]
+        rho_i = terms_i[1]
+        v_i = wp.vec3(m4[0], m4[1], m4[2])
         a = gravity
         wall_mask = int(0)
         planes = wp.vec3(0.0)
@@ -131,70 +129,77 @@ def fluid_forces_kernel(
         wall_loop_end = int(1)
         if wall_mask != 0:
             wall_loop_end = 8
-        for j in wp.hash_grid_query(grid, x, h):
-            x_j = positions_in[j]
-            r = x - x_j
-            r2 = wp.dot(r, r)
-            # A wall image of j is never nearer to i than j itself (both lie inside the box), so
-            # a candidate beyond h contributes nothing, image or not: skip it before any load.
-            if not (r2 < h2):
-                continue
-            phase_j = phase_in[j]
-            if phase_j == FLUID:
-                rho_j = density_in[j]
-                pressure_coef = mass[j] * (p_term_i + pressure_in[j] / (rho_j * rho_j))
-                viscosity_coef = viscosity * mass[j] / (rho_i * rho_j)
-                v_j = velocities_in[j] + accelerations_in[j] * dt
-                if j != i:
-                    if wp.static(with_artificial_viscosity):
-                        pressure_coef_ij = pressure_coef + mass[j] * monaghan_pi(
-                            v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h
-                        )
-                        a -= pressure_coef_ij * grad_w_spiky(r, h)
-                    else:
-                        a -= pressure_coef * grad_w_spiky(r, h)
-                    if wp.static(with_viscosity):
-                        a += (viscosity_coef * lap_w_viscosity(wp.sqrt(r2), h)) * (v_j - v_i)
-                if wp.static(with_walls):
-                    # Ghosts of j (i's own included) across every combination of near walls.
-                    for m in range(1, wall_loop_end):
-                        if (m & wall_mask) == m:
-                            r_ghost = x - reflect_position(x_j, m, planes)
-                            r2_ghost = wp.dot(r_ghost, r_ghost)
-                            if r2_ghost < h2:
-                                coef = pressure_coef
-                                if wp.static(with_artificial_viscosity):
-                                    coef += mass[j] * monaghan_pi(
-                                        v_i - reflect_velocity(v_j, m),
-                                        r_ghost,
-                                        rho_i,
-                                        rho_j,
-                                        artificial_viscosity,
-                                        sound_speed,
-                                        h,
-                                    )
-                                a -= coef * grad_w_spiky(r_ghost, h)
-                                if wp.static(with_viscosity):
-                                    lap = lap_w_viscosity(wp.sqrt(r2_ghost), h)
-                                    a += (viscosity_coef * lap) * (reflect_velocity(v_j, m) - v_i)
-            if wp.static(with_solids):
-                if phase_j == SOLID:
-                    psi = boundary_mass[j]
-                    for m in range(0, wall_loop_end):  # the sample (m = 0) and its wall images
-                        if (m & wall_mask) == m:
-                            a += solid_acceleration(
-                                x - reflect_position(x_j, m, planes),
-                                h,
-                                psi,
-                                p_term_i,
-                                v_i,
-                                rho_i,
-                                rest_density,
-                                boundary_viscosity,
-                                artificial_viscosity,
-                                sound_speed,
-                                wp.static(with_artificial_viscosity),
+        q = cell_query(grid, x, h)
+        for row in range(q.rows):
+            slots = query_row(grid, q, row)
+            for j in range(slots[0], slots[1]):
+                n4 = points_in[j]
+                x_j = wp.vec3(n4[0], n4[1], n4[2])
+                r = x - x_j
+                r2 = wp.dot(r, r)
+                # A wall image of j is never nearer to i than j itself (both lie inside the box),
+                # so a candidate beyond h contributes nothing, image or not: skip it before any
+                # other load.
+                if not (r2 < h2):
+                    continue
+                mj4 = motion_in[j]
+                phase_j = int(mj4[3])
+                m_j = n4[3]
+                if phase_j == FLUID:
+                    terms_j = terms_in[j]
+                    rho_j = terms_j[1]
+                    pressure_coef = m_j * (p_term_i + terms_j[0])
+                    viscosity_coef = viscosity * m_j / (rho_i * rho_j)
+                    v_j = wp.vec3(mj4[0], mj4[1], mj4[2])
+                    if j != k:
+                        if wp.static(with_artificial_viscosity):
+                            pressure_coef_ij = pressure_coef + m_j * monaghan_pi(
+                                v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h
                             )
+                            a -= pressure_coef_ij * grad_w_spiky(r, h)
+                        else:
+                            a -= pressure_coef * grad_w_spiky(r, h)
+                        if wp.static(with_viscosity):
+                            a += (viscosity_coef * lap_w_viscosity(wp.sqrt(r2), h)) * (v_j - v_i)
+                    if wp.static(with_walls):
+                        # Ghosts of j (i's own included) across every combination of near walls.
+                        for m in range(1, wall_loop_end):
+                            if (m & wall_mask) == m:
+                                r_ghost = x - reflect_position(x_j, m, planes)
+                                r2_ghost = wp.dot(r_ghost, r_ghost)
+                                if r2_ghost < h2:
+                                    coef = pressure_coef
+                                    if wp.static(with_artificial_viscosity):
+                                        coef += m_j * monaghan_pi(
+                                            v_i - reflect_velocity(v_j, m),
+                                            r_ghost,
+                                            rho_i,
+                                            rho_j,
+                                            artificial_viscosity,
+                                            sound_speed,
+                                            h,
+                                        )
+                                    a -= coef * grad_w_spiky(r_ghost, h)
+                                    if wp.static(with_viscosity):
+                                        lap = lap_w_viscosity(wp.sqrt(r2_ghost), h)
+                                        a += (viscosity_coef * lap) * (reflect_velocity(v_j, m) - v_i)
+                if wp.static(with_solids):
+                    if phase_j == SOLID:
+                        for m in range(0, wall_loop_end):  # the sample (m = 0) and its wall images
+                            if (m & wall_mask) == m:
+                                a += solid_acceleration(
+                                    x - reflect_position(x_j, m, planes),
+                                    h,
+                                    m_j,  # Ψ_b
+                                    p_term_i,
+                                    v_i,
+                                    rho_i,
+                                    rest_density,
+                                    boundary_viscosity,
+                                    artificial_viscosity,
+                                    sound_speed,
+                                    wp.static(with_artificial_viscosity),
+                                )
         accelerations_out[i] = a
 
     return compute_fluid_forces
@@ -202,7 +207,7 @@ def fluid_forces_kernel(
 
 @wp.func
 def colour_field(
-    grid: wp.uint64,
+    grid: CellGrid,
     h: float,
     mass: wp.array(dtype=float),
     positions_in: wp.array(dtype=wp.vec3),
@@ -214,20 +219,24 @@ def colour_field(
     ∇²c = Σ_j m_j/ρ_j ∇²W_poly6 over fluid neighbours, packed as (n_x, n_y, n_z, ∇²c)."""
     normal = wp.vec3(0.0)
     laplacian = float(0.0)
-    for j in wp.hash_grid_query(grid, x, h):
-        r = x - positions_in[j]
-        if not (wp.dot(r, r) < h * h) or phase_in[j] != FLUID:
-            continue
-        volume = mass[j] / density_in[j]
-        normal += volume * grad_w_poly6(r, h)
-        laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
+    q = cell_query(grid, x, h)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            j = grid.order[k]
+            r = x - positions_in[j]
+            if not (wp.dot(r, r) < h * h) or phase_in[j] != FLUID:
+                continue
+            volume = mass[j] / density_in[j]
+            normal += volume * grad_w_poly6(r, h)
+            laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
     return wp.vec4(normal[0], normal[1], normal[2], laplacian)
 
 
 @wp.kernel
 def add_surface_tension(
     # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     smoothing_length: float,
     surface_tension: float,
     normal_threshold: float,
@@ -239,8 +248,7 @@ def add_surface_tension(
     # State in/out: the surface-tension acceleration is added.
     accelerations_out: wp.array(dtype=wp.vec3),
 ):
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = grid.order[wp.tid()]
     if phase_in[i] != FLUID:
         return
     h = smoothing_length
@@ -258,7 +266,7 @@ def add_surface_tension(
 @wp.kernel
 def compute_colour_field(
     # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     smoothing_length: float,
     mass: wp.array(dtype=float),
     # State in:
@@ -270,8 +278,7 @@ def compute_colour_field(
     laplacian_out: wp.array(dtype=float),
 ):
     """Colour-field gradient n_i and Laplacian ∇²c_i of fluid particles (diagnostics, rendering)."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = grid.order[wp.tid()]
     if phase_in[i] != FLUID:
         normal_out[i] = wp.vec3(0.0)
         laplacian_out[i] = 0.0

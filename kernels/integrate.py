@@ -12,6 +12,7 @@ import functools
 
 import warp as wp
 
+from .neighbours import CellGrid, cell_query, query_row
 from .phase import FLUID
 from .smoothing import w_poly6
 
@@ -65,7 +66,7 @@ def integrate_velocities(
 @wp.kernel
 def compute_xsph_velocity(
     # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     smoothing_length: float,
     epsilon: float,
     mass: wp.array(dtype=float),
@@ -78,8 +79,7 @@ def compute_xsph_velocity(
     xsph_velocity_out: wp.array(dtype=wp.vec3),
 ):
     """XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = grid.order[wp.tid()]
     if phase_in[i] != FLUID:
         return
     h = smoothing_length
@@ -87,9 +87,13 @@ def compute_xsph_velocity(
     v_i = velocities_in[i]
     rho_i = density_in[i]
     dv = wp.vec3(0.0)
-    for j in wp.hash_grid_query(grid, x, h):
-        r2 = wp.length_sq(x - positions_in[j])
-        if j != i and r2 < h * h and phase_in[j] == FLUID:
-            w = w_poly6(r2, h)
-            dv += (mass[j] / (0.5 * (rho_i + density_in[j])) * w) * (velocities_in[j] - v_i)
+    q = cell_query(grid, x, h)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            j = grid.order[k]
+            r2 = wp.length_sq(x - positions_in[j])
+            if j != i and r2 < h * h and phase_in[j] == FLUID:
+                w = w_poly6(r2, h)
+                dv += (mass[j] / (0.5 * (rho_i + density_in[j])) * w) * (velocities_in[j] - v_i)
     xsph_velocity_out[i] = epsilon * dv

@@ -1,67 +1,234 @@
-"""Neighbour queries through ``wp.HashGrid`` (cell size = support radius h).
+"""Neighbour queries on a cell grid whose particles are sorted by cell.
 
-A hash-grid query returns every point of the touched cells; the distance test is ours
-(../shared/design/PHYSICS.md §8). These kernels serve diagnostics and tests; the physics
-kernels run the same query inline.
+The grid is a dense block of cubic cells over a box (the domain). A particle's cell is found by
+clamping its coordinates into the box, so a particle outside it shares a border cell: the query
+stays exact, only slower where many particles have left. Each step the particles are sorted by
+the linear cell index ``cx + nx (cy + ny cz)`` (a stable radix sort, so the result is
+deterministic), and ``first[c]`` holds the first sorted slot of cell ``c`` (``first[cells]`` =
+the particle count). The cells of one x-row are then one run of slots, so a query visits a few
+rows of contiguous memory instead of 27 separate cells, and trims each row to the chord of the
+query sphere through it (PHYSICS.md §8: the distance test stays ours).
+
+A query of radius h around ``x``::
+
+    q = cell_query(grid, x, h)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            j = grid.order[k]          # the particle in sorted slot k
+
+Kernels launched over the sorted slots read ``i = grid.order[tid]``, so that neighbouring
+threads work on neighbouring particles.
 """
 
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
+QUERY_SLACK = wp.constant(0.01)
+"""Cells added to a query's reach, so that float32 rounding of a coordinate near a cell face
+never drops a neighbour (a hundredth of a cell more candidates)."""
+
+
+@wp.struct
+class CellGrid:
+    """A built neighbour grid (see :class:`warp_erosion.neighbours.NeighbourGrid`)."""
+
+    lower: wp.vec3
+    """Lower corner of the gridded box [m]."""
+    inv_cell_size: float
+    """1 / cell size [1/m]."""
+    dims: wp.vec3i
+    """Cells along x, y, z."""
+    first: wp.array(dtype=wp.int32)
+    """First sorted slot of each cell; one entry more than cells, the last = particle count."""
+    order: wp.array(dtype=wp.int32)
+    """The particle in each sorted slot."""
+
+
+@wp.struct
+class CellQuery:
+    """The rows of cells a ball can reach (built by :func:`cell_query`)."""
+
+    centre: wp.vec3
+    """Centre of the ball in cell units from the grid's lower corner."""
+    reach: float
+    """Radius of the ball in cells (with the rounding slack)."""
+    lower: wp.vec3i
+    """First cell reached along each axis."""
+    rows_y: int
+    """Rows reached along y."""
+    rows: int
+    """Rows reached in all (along y times along z)."""
+
+
+@wp.func
+def clamp_cell(f: float, count: int) -> int:
+    """The cell (0 … count-1) that holds coordinate ``f`` in cell units; NaN gives 0."""
+    if not (f >= 1.0):
+        return 0
+    top = count - 1
+    if f >= float(top):
+        return top
+    return int(f)
+
+
+@wp.func
+def cell_index(grid: CellGrid, x: wp.vec3) -> int:
+    """Linear index of the cell that holds ``x``."""
+    f = wp.cw_mul(x - grid.lower, wp.vec3(grid.inv_cell_size))
+    cx = clamp_cell(f[0], grid.dims[0])
+    cy = clamp_cell(f[1], grid.dims[1])
+    cz = clamp_cell(f[2], grid.dims[2])
+    return cx + grid.dims[0] * (cy + grid.dims[1] * cz)
+
+
+@wp.func
+def cell_query(grid: CellGrid, x: wp.vec3, radius: float) -> CellQuery:
+    """The rows of cells that hold every particle within ``radius`` of ``x``."""
+    q = CellQuery()
+    q.centre = (x - grid.lower) * grid.inv_cell_size
+    q.reach = radius * grid.inv_cell_size + QUERY_SLACK
+    q.lower = wp.vec3i(
+        clamp_cell(q.centre[0] - q.reach, grid.dims[0]),
+        clamp_cell(q.centre[1] - q.reach, grid.dims[1]),
+        clamp_cell(q.centre[2] - q.reach, grid.dims[2]),
+    )
+    q.rows_y = clamp_cell(q.centre[1] + q.reach, grid.dims[1]) - q.lower[1] + 1
+    rows_z = clamp_cell(q.centre[2] + q.reach, grid.dims[2]) - q.lower[2] + 1
+    q.rows = q.rows_y * rows_z
+    return q
+
+
+@wp.func
+def gap_to_cell(f: float, cell: int, count: int) -> float:
+    """Distance in cells from coordinate ``f`` to the slab of ``cell`` (border cells extend
+    to infinity, since clamping puts everything beyond the box in them)."""
+    gap = float(0.0)
+    if cell > 0 and f < float(cell):
+        gap = float(cell) - f
+    if cell < count - 1 and f > float(cell + 1):
+        gap = f - float(cell + 1)
+    return gap
+
+
+@wp.func
+def query_row(grid: CellGrid, q: CellQuery, row: int) -> wp.vec2i:
+    """Sorted slots [start, end) of the cells of a query's row that the ball reaches."""
+    cy = q.lower[1] + row % q.rows_y
+    cz = q.lower[2] + row / q.rows_y
+    gy = gap_to_cell(q.centre[1], cy, grid.dims[1])
+    gz = gap_to_cell(q.centre[2], cz, grid.dims[2])
+    chord2 = q.reach * q.reach - gy * gy - gz * gz
+    if not (chord2 >= 0.0):
+        return wp.vec2i(0, 0)
+    half_chord = wp.sqrt(chord2)
+    base = grid.dims[0] * (cy + grid.dims[1] * cz)
+    start = base + clamp_cell(q.centre[0] - half_chord, grid.dims[0])
+    end = base + clamp_cell(q.centre[0] + half_chord, grid.dims[0]) + 1
+    return wp.vec2i(grid.first[start], grid.first[end])
+
+
+# --------------------------------------------------------------------------------------------------
+# Building the grid
+# --------------------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def assign_cells(
+    grid: CellGrid,
+    positions_in: wp.array(dtype=wp.vec3),
+    # Out: the sort's keys and values (the first n entries of arrays of 2n).
+    keys_out: wp.array(dtype=wp.int32),
+    order_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    keys_out[i] = cell_index(grid, positions_in[i])
+    order_out[i] = i
+
+
+@wp.func
+def first_at_least(keys: wp.array(dtype=wp.int32), count: int, value: int) -> int:
+    """The first index k < count with keys[k] ≥ value, or count if there is none (keys sorted).
+
+    ``wp.lower_bound`` returns at most count - 1, which would put the last cell's end one slot
+    short; this search is over the half-open range.
+    """
+    lower = int(0)
+    upper = count
+    while lower < upper:
+        mid = (lower + upper) / 2
+        if keys[mid] < value:
+            lower = mid + 1
+        else:
+            upper = mid
+    return lower
+
+
+@wp.kernel
+def find_cell_starts(keys: wp.array(dtype=wp.int32), count: int, first_out: wp.array(dtype=wp.int32)):
+    """first_out[c] = the first sorted slot whose cell is ≥ c (one thread per cell, and one more)."""
+    c = wp.tid()
+    first_out[c] = first_at_least(keys, count, c)
+
+
+# --------------------------------------------------------------------------------------------------
+# Queries for diagnostics, tests and scene assembly
+# --------------------------------------------------------------------------------------------------
+
 
 @wp.kernel
 def count_neighbours(
-    # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     radius: float,
-    # State in:
     positions_in: wp.array(dtype=wp.vec3),
-    # Out:
     counts_out: wp.array(dtype=wp.int32),
 ):
     """Number of points within ``radius`` of each point, itself included."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = grid.order[wp.tid()]
     x = positions_in[i]
     r2 = radius * radius
     n = int(0)
-    for j in wp.hash_grid_query(grid, x, radius):
-        if wp.length_sq(positions_in[j] - x) < r2:
-            n += 1
+    q = cell_query(grid, x, radius)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            if wp.length_sq(positions_in[grid.order[k]] - x) < r2:
+                n += 1
     counts_out[i] = n
 
 
 @wp.kernel
 def list_neighbours(
-    # Model:
-    grid: wp.uint64,
+    grid: CellGrid,
     radius: float,
-    # State in:
     positions_in: wp.array(dtype=wp.vec3),
     # Out: row i holds the neighbours of i (itself included), padded with -1.
     neighbours_out: wp.array2d(dtype=wp.int32),
     counts_out: wp.array(dtype=wp.int32),
 ):
     """Fixed-capacity neighbour lists; ``counts_out`` may exceed the row width (truncated)."""
-    tid = wp.tid()
-    i = wp.hash_grid_point_id(grid, tid)
+    i = grid.order[wp.tid()]
     x = positions_in[i]
     r2 = radius * radius
     capacity = neighbours_out.shape[1]
     n = int(0)
-    for j in wp.hash_grid_query(grid, x, radius):
-        if wp.length_sq(positions_in[j] - x) < r2:
-            if n < capacity:
-                neighbours_out[i, n] = j
-            n += 1
+    q = cell_query(grid, x, radius)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            j = grid.order[k]
+            if wp.length_sq(positions_in[j] - x) < r2:
+                if n < capacity:
+                    neighbours_out[i, n] = j
+                n += 1
     counts_out[i] = n
 
 
 @wp.kernel
 def mark_near(
-    # Model: a hash grid over `others`.
-    grid: wp.uint64,
+    # Model: a grid over `others`.
+    grid: CellGrid,
     radius: float,
     others: wp.array(dtype=wp.vec3),
     # In:
@@ -73,7 +240,10 @@ def mark_near(
     x = points[i]
     r2 = radius * radius
     near = int(0)
-    for j in wp.hash_grid_query(grid, x, radius):
-        if wp.length_sq(others[j] - x) < r2:
-            near = 1
+    q = cell_query(grid, x, radius)
+    for row in range(q.rows):
+        slots = query_row(grid, q, row)
+        for k in range(slots[0], slots[1]):
+            if wp.length_sq(others[grid.order[k]] - x) < r2:
+                near = 1
     near_out[i] = near

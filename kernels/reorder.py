@@ -1,20 +1,13 @@
-"""Particle reordering: gather every particle array into hash-grid cell order.
+"""Particle reordering: gather every particle array into the neighbour grid's cell order.
 
-``wp.hash_grid_point_id`` orders the threads by cell but not the memory, so neighbours that are
-close in space stay scattered in the arrays; gathering the arrays into cell order every frame
-makes the neighbour loops read memory that is close together.
+The grid's sort orders the threads by cell but not the memory, so without this, particles that
+are close in space drift apart in the arrays; gathering the arrays into cell order every frame
+keeps the loops that read through the sort's index (``grid.order``) on nearby memory.
 """
 
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
-
-
-@wp.kernel
-def cell_order(grid: wp.uint64, order_out: wp.array(dtype=wp.int32)):
-    """order_out[k] = the particle that comes k-th in cell order."""
-    tid = wp.tid()
-    order_out[tid] = wp.hash_grid_point_id(grid, tid)
 
 
 @wp.kernel

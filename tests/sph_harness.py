@@ -9,12 +9,19 @@ from warp_erosion.kernels import boundary as k_boundary
 from warp_erosion.kernels import density as k_density
 from warp_erosion.kernels import forces as k_forces
 from warp_erosion.kernels import neighbours as k_neighbours
+from warp_erosion.neighbours import NeighbourGrid
 
 
 class Particles:
-    """Device arrays for a particle set, with a hash grid of cell size h built over them."""
+    """Device arrays for a particle set, with a neighbour grid built over them.
 
-    def __init__(self, positions, h, device, *, mass=None, phase=None, velocities=None, grid_dim=16):
+    The grid covers ``box`` (default: the unit cube, which the walls of these tests bound) with
+    cells of ``cell_ratio`` × h; points outside it share its border cells.
+    """
+
+    def __init__(
+        self, positions, h, device, *, mass=None, phase=None, velocities=None, box=None, cell_ratio=0.5
+    ):
         n = len(positions)
         self.n, self.h, self.device = n, h, device
         self.x = wp.array(np.asarray(positions, np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
@@ -25,15 +32,17 @@ class Particles:
         v = np.zeros((n, 3)) if velocities is None else np.asarray(velocities)
         self.v = wp.array(v.astype(np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
         self.boundary_mass = wp.zeros(n, dtype=float, device=device)
-        self.grid = wp.HashGrid(grid_dim, grid_dim, grid_dim, device=device)
-        self.grid.build(self.x, h)
+        lower, upper = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)) if box is None else box
+        self.neighbours = NeighbourGrid(lower, upper, cell_ratio * h, n, device)
+        self.neighbours.build(self.x)
+        self.grid = self.neighbours.grid
         self.lower = wp.vec3(0.0)
         self.upper = wp.vec3(1.0)
 
     def neighbour_counts(self) -> np.ndarray:
         out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
         wp.launch(
-            k_neighbours.count_neighbours, self.n, [self.grid.id, self.h, self.x, out], device=self.device
+            k_neighbours.count_neighbours, self.n, [self.grid, self.h, self.x, out], device=self.device
         )
         return out.numpy()
 
@@ -43,7 +52,7 @@ class Particles:
         wp.launch(
             k_neighbours.list_neighbours,
             self.n,
-            [self.grid.id, self.h, self.x, rows, counts],
+            [self.grid, self.h, self.x, rows, counts],
             device=self.device,
         )
         r, c = rows.numpy(), counts.numpy()
@@ -57,7 +66,7 @@ class Particles:
             k_boundary.compute_boundary_mass,
             self.n,
             [
-                self.grid.id,
+                self.grid,
                 self.h,
                 rest_density,
                 akinci,
@@ -80,42 +89,65 @@ class Particles:
         stiffness=100.0,
         rest_pressure=0.0,
         clamp=False,
-        solids=False,
         walls="none",
     ):
-        kernel = k_density.density_pressure_kernel(eos, clamp, solids, walls)
+        kernel = k_density.density_pressure_kernel(eos, clamp, walls)
         if eos == "tait":
             a, b = rest_density * sound_speed**2 / 7.0, 0.0
         else:
             a, b = stiffness, rest_pressure
         rho = wp.zeros(self.n, dtype=float, device=self.device)
         p = wp.zeros(self.n, dtype=float, device=self.device)
+        self._gather()
         wp.launch(
             kernel,
             self.n,
             [
-                self.grid.id,
+                self.grid,
                 self.h,
                 rest_density,
                 a,
                 b,
-                self.mass,
-                self.boundary_mass,
                 self.lower,
                 self.upper,
-                self.x,
-                self.phase,
+                self.points,
+                self.motion,
                 rho,
                 p,
+                self.terms,
             ],
             device=self.device,
         )
         self.rho, self.p = rho, p
         return rho.numpy(), p.numpy()
 
+    def _gather(self) -> None:
+        """The packed slot-order inputs of the density and force kernels (predicted velocity
+        = velocity: dt = 0)."""
+        self.points = wp.zeros(self.n, dtype=wp.vec4, device=self.device)
+        self.motion = wp.zeros(self.n, dtype=wp.vec4, device=self.device)
+        if not hasattr(self, "terms"):
+            self.terms = wp.zeros(self.n, dtype=wp.vec2, device=self.device)
+        zero = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
+        wp.launch(
+            k_density.gather_sorted_particles,
+            self.n,
+            [self.grid, 0.0, self.mass, self.boundary_mass, self.x, self.v, zero, self.phase],
+            [self.points, self.motion],
+            device=self.device,
+        )
+
     def set_density_pressure(self, rho, p) -> None:
-        self.rho = wp.array(np.asarray(rho, np.float32), dtype=float, device=self.device)
-        self.p = wp.array(np.asarray(p, np.float32), dtype=float, device=self.device)
+        """Density and pressure given (not computed), in particle order and in the packed
+        slot order the force kernel reads."""
+        rho = np.asarray(rho, np.float32)
+        p = np.asarray(p, np.float32)
+        self.rho = wp.array(rho, dtype=float, device=self.device)
+        self.p = wp.array(p, dtype=float, device=self.device)
+        order = self.neighbours.order.numpy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            terms = np.stack([p / (rho * rho), rho], axis=1)[order]
+        self.terms = wp.array(np.nan_to_num(terms), dtype=wp.vec2, device=self.device)
 
     def accelerations(
         self,
@@ -132,13 +164,13 @@ class Particles:
         sound_speed=10.0,
     ) -> np.ndarray:
         kernel = k_forces.fluid_forces_kernel(viscosity > 0.0, solids, walls, artificial_viscosity > 0.0)
-        a_in = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
+        self._gather()
         wp.launch(
             kernel,
             self.n,
             [
-                self.grid.id,
+                self.grid,
                 self.h,
                 rest_density,
                 viscosity,
@@ -146,17 +178,11 @@ class Particles:
                 sound_speed,
                 boundary_viscosity,
                 wp.vec3(*gravity),
-                0.0,
-                self.mass,
-                self.boundary_mass,
                 self.lower,
                 self.upper,
-                self.x,
-                self.v,
-                a_in,
-                self.phase,
-                self.rho,
-                self.p,
+                self.points,
+                self.motion,
+                self.terms,
                 out,
             ],
             device=self.device,
@@ -166,7 +192,7 @@ class Particles:
                 k_forces.add_surface_tension,
                 self.n,
                 [
-                    self.grid.id,
+                    self.grid,
                     self.h,
                     surface_tension,
                     threshold,
@@ -186,7 +212,7 @@ class Particles:
         wp.launch(
             k_forces.compute_colour_field,
             self.n,
-            [self.grid.id, self.h, self.mass, self.x, self.phase, self.rho, n_out, lap],
+            [self.grid, self.h, self.mass, self.x, self.phase, self.rho, n_out, lap],
             device=self.device,
         )
         return n_out.numpy(), lap.numpy()

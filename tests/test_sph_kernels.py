@@ -1,7 +1,7 @@
 """Each SPH kernel against the float64 brute-force reference (tests/reference_sph.py).
 
 Random particle sets include the awkward cases: coincident particles, a particle alone far
-from the others, and particles far outside the hash grid's nominal range (the grid wraps).
+from the others, and particles far outside the neighbour grid's box (they share its border cells).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def awkward_cloud(n=300, seed=0, offset=(0.0, 0.0, 0.0)):
     x[10:15] = x[0:5]  # coincident pairs
     x[20:23] = x[30]  # a triple
     x[40] = (40 * H, -30 * H, 25 * H)  # alone
-    x[41:50] = rng.uniform(-60 * H, -56 * H, (9, 3))  # far outside, some neighbours
+    x[41:50] = rng.uniform(-60 * H, -56 * H, (9, 3))  # far outside the grid's box, some neighbours
     x += np.asarray(offset)
     m = rng.uniform(0.5, 1.5, n) * 1e-3
     return x, m
@@ -49,12 +49,12 @@ def test_neighbour_lists_match_brute_force(device, offset):
     assert counts[40] == 1  # the lone particle sees only itself
 
 
-def test_hash_grid_negative_coordinates_match_brute_force(device):
+def test_grid_negative_coordinates_match_brute_force(device):
     # PHYSICS.md §8: grid cells were reported to miss neighbours at negative coordinates.
     rng = np.random.default_rng(3)
     for lo, hi in ((-1.0, 1.0), (-5.0, -3.0)):
         x = rng.uniform(lo, hi, (4000, 3))
-        p = Particles(x, 0.1, device, grid_dim=32)
+        p = Particles(x, 0.1, device, box=((lo,) * 3, (hi,) * 3))
         expected = np.array([len(e) for e in ref.pairwise(x, 0.1)])
         np.testing.assert_array_equal(p.neighbour_counts(), expected)
 
@@ -152,7 +152,7 @@ def test_boundary_volume_and_solid_density_match_reference(device):
     v_ref = ref.boundary_volume(solid, H)
     assert rel_err(psi[150:], 1.0 * v_ref) < 1e-5
     assert np.all(psi[:150] == 0.0)
-    rho, pressure = p.density_pressure(rest_density=1.0, sound_speed=3.0, solids=True)
+    rho, pressure = p.density_pressure(rest_density=1.0, sound_speed=3.0)
     rho_ref = ref.fluid_density_with_boundary(fluid, m[:150], solid, v_ref, 1.0, H)
     assert rel_err(rho[:150], rho_ref) < 1e-5
     a = p.accelerations(rest_density=1.0, solids=True)

@@ -35,8 +35,9 @@ particle sorting, its every-10-steps stability check) without reaching into it.
 
 Memory per particle: on a CUDA device with a memory pool, the growth of
 ``wp.get_mempool_used_mem_current`` from before the solver is built to after its first steps, over the
-particle count ("pool": every device allocation, hash grid included). Elsewhere the bytes of the
-``wp.array`` attributes of the solver object and its state ("arrays": the hash grid is not counted).
+particle count ("pool": every device allocation, neighbour grids included). Elsewhere the bytes of
+the ``wp.array`` attributes of the solver object, its state and its neighbour grid ("arrays"; the
+example's ``wp.HashGrid`` is not counted).
 """
 
 from __future__ import annotations
@@ -206,14 +207,13 @@ def _memory_per_particle(device, pool_before: int, objects, count: int) -> tuple
 def _mean_neighbours(positions: wp.array, radius: float, device) -> float:
     """Mean number of other points within ``radius`` of each point (a diagnostic, not timed)."""
     from .kernels import neighbours as k_neighbours
+    from .neighbours import NeighbourGrid
 
     n = positions.shape[0]
-    dim = max(8, min(128, int(round(2.0 * n ** (1.0 / 3.0)))))
-    grid = wp.HashGrid(dim, dim, dim, device=device)
-    grid.build(positions, radius)
+    grid = NeighbourGrid.around(positions.numpy(), radius, device)
     counts = wp.zeros(n, dtype=wp.int32, device=device)
     wp.launch(
-        k_neighbours.count_neighbours, dim=n, inputs=[grid.id, radius, positions, counts], device=device
+        k_neighbours.count_neighbours, dim=n, inputs=[grid.grid, radius, positions, counts], device=device
     )
     return float(np.mean(counts.numpy())) - 1.0
 
@@ -406,7 +406,7 @@ def _simulation_runner(
     with _warnings_of("warp_erosion") as warnings:
         sim = Simulation(scene, device=device)
         sim.advance_steps(warmup)  # compiles, captures the graph, loads the check kernel
-    bytes_pp, memory = _memory_per_particle(device, pool_before, (sim, sim.state), sim.particle_count)
+    bytes_pp, memory = _memory_per_particle(device, pool_before, (sim, sim.state, sim.neighbours), sim.particle_count)
 
     def batch(sim=sim) -> None:
         # The way frames step: gathered into cell order, replayed as a CUDA graph on CUDA.
@@ -892,7 +892,8 @@ on that device. `ms` is per `per` (a solver step, a rendered or written frame, a
 `rate` is particles × steps (or frames, calls) per second; `ratio` is our ms/step over NVIDIA Warp's
 `example_sph` (peer rows, < 1: ours is faster), our steps/s over the paper's FPS (paper rows), or the
 speed against trimesh (sampling rows). `memory/particle` counts the CUDA memory pool's growth
-(pool), the solver's Warp arrays (arrays; hash grid not included) or the bytes on disk (disk).
+(pool), the solver's Warp arrays (arrays; ours with its neighbour grid, the example's without its
+hash grid) or the bytes on disk (disk).
 No number here is asserted by a test.
 """
 

@@ -30,6 +30,7 @@ from .config import (
 from .kernels import neighbours as k_neighbours
 from .kernels import solids as k_solids
 from .mesh import MeshError, TriangleMesh, load_mesh
+from .neighbours import NeighbourGrid
 from .sampling import sample_surface, sample_volume
 from .state import FLUID, SOLID, ParticleSet
 
@@ -263,10 +264,9 @@ def _remove_fluid_in_solids(
         )
         keep &= flag.numpy() == 0
     radius = 0.9 * spacing
+    grid = NeighbourGrid.around(solid_points, radius, device)
     others = wp.array(solid_points.astype(np.float32), dtype=wp.vec3, device=device)
-    grid = wp.HashGrid(64, 64, 64, device=device)
-    grid.build(others, radius)
-    wp.launch(k_neighbours.mark_near, len(fluid), [grid.id, radius, others, x, flag], device=device)
+    wp.launch(k_neighbours.mark_near, len(fluid), [grid.grid, radius, others, x, flag], device=device)
     keep &= flag.numpy() == 0
     if not keep.all():
         log.info("removed %d fluid particles that overlapped solids", int((~keep).sum()))

@@ -28,6 +28,7 @@ from .kernels import erosion as k_erosion
 from .kernels import forces as k_forces
 from .kernels import integrate as k_integrate
 from .kernels import reorder as k_reorder
+from .neighbours import NeighbourGrid
 from .scene import Scene
 from .state import FLUID, SOLID, ParticleState
 from .timestep import StepLimits, sound_speed, step_limits
@@ -95,22 +96,15 @@ def resolve_device(device: str | None) -> str:
     raise SceneError(f"device {device!r}: expected cpu, cuda, cuda:N or auto")
 
 
-def _grid_dims(lower, upper, h: float, count: int) -> tuple[int, int, int]:
-    # Cells of size h over the domain, capped so that the hash table stays ~O(particles).
-    cap = max(8, min(128, int(round(2.0 * count ** (1.0 / 3.0))) + 1))
-    dims = []
-    for lo, hi in zip(lower, upper, strict=True):
-        cells = (hi - lo) / h
-        dims.append(cap if not math.isfinite(cells) else int(min(cap, max(1, math.ceil(cells)))))
-    return tuple(dims)
-
-
 class Simulation:
     """An SPH simulation of a :class:`~warp_erosion.scene.Scene` on a Warp device.
 
     Args:
         scene: what to simulate.
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"`` (CUDA when present).
+        cell_ratio: edge of the neighbour grid's cells over h. Any value gives the same
+            neighbours; smaller cells trim the candidates a query tests (the rows of cells are
+            cut to the query sphere) at the price of more rows per query.
 
     Attributes:
         state: the :class:`~warp_erosion.state.ParticleState` (device arrays).
@@ -123,7 +117,7 @@ class Simulation:
         max_speed, max_acceleration: fluid maxima [m/s], [m/s²] at the last check.
     """
 
-    def __init__(self, scene: Scene, device: str | None = "auto"):
+    def __init__(self, scene: Scene, device: str | None = "auto", *, cell_ratio: float = 0.5):
         self.scene = scene
         self.config = scene.config
         self.device = wp.get_device(resolve_device(device))
@@ -159,12 +153,17 @@ class Simulation:
         self._warned_limits: set[str] = set()
         self._lower = wp.vec3(*cfg.domain.lower)
         self._upper = wp.vec3(*cfg.domain.upper)
-        self.grid = wp.HashGrid(
-            *_grid_dims(cfg.domain.lower, cfg.domain.upper, self.smoothing_length, self.particle_count),
-            device=self.device,
+        self.neighbours = NeighbourGrid(
+            cfg.domain.lower,
+            cfg.domain.upper,
+            cell_ratio * self.smoothing_length,
+            self.particle_count,
+            self.device,
         )
+        """The neighbour grid (cells of ``cell_ratio`` × h), rebuilt every step."""
+        self.grid = self.neighbours.grid
         self._density_kernel = k_density.density_pressure_kernel(
-            fluid.eos, fluid.clamp_negative_pressure, self.has_solids, cfg.domain.walls
+            fluid.eos, fluid.clamp_negative_pressure, cfg.domain.walls
         )
         self._forces_kernel = k_forces.fluid_forces_kernel(
             self.has_viscosity, self.has_solids, cfg.domain.walls, self.has_artificial_viscosity
@@ -200,12 +199,15 @@ class Simulation:
         self._erosion_pending = 0
         self._graph_counts: Counter[str] = Counter()
         n = self.particle_count
+        # The density and force loops' inputs, packed in the grid's slot order each step.
+        self._points = wp.zeros(n, dtype=wp.vec4, device=self.device)
+        self._motion = wp.zeros(n, dtype=wp.vec4, device=self.device)
+        self._terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
         self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._scratch = {
             dtype: wp.zeros(n, dtype=dtype, device=self.device)
             for dtype in (wp.vec3, wp.float32, wp.int32, wp.int64)
         }
-        self.grid.reserve(n)  # so that building it allocates nothing inside a graph capture
         self._initialise()
 
     # ---------------------------------------------------------------------------------------
@@ -260,9 +262,16 @@ class Simulation:
             Pass(
                 "neighbour_grid",
                 "step",
-                "HashGrid.build",
+                "assign_cells + radix sort + find_cell_starts",
                 True,
-                f"hash grid, cell size h = {self.smoothing_length:g} m",
+                self.neighbours.describe(),
+            ),
+            Pass(
+                "gather",
+                "step",
+                "gather_sorted_particles",
+                True,
+                "positions, lent masses, predicted velocities and phases packed in cell order",
             ),
             Pass(
                 "density_pressure",
@@ -328,9 +337,9 @@ class Simulation:
             Pass(
                 "reorder",
                 "frame",
-                "cell_order + gather",
+                "gather_*",
                 self.reorder,
-                "particle arrays gathered into hash-grid cell order each frame"
+                "particle arrays gathered into the neighbour grid's cell order each frame"
                 + ("; steps replayed as a CUDA graph" if self.use_graph else ""),
             ),
             Pass(
@@ -393,8 +402,27 @@ class Simulation:
     def _build_grid(self) -> None:
         self.launch_counts["neighbour_grid"] += 1
         start = self._profile_start()
-        self.grid.build(self.state.positions, self.smoothing_length)
+        self.neighbours.build(self.state.positions)
         self._profile_stop("neighbour_grid", start)
+
+    def _gather(self, dt: float) -> None:
+        s = self.state
+        self._launch(
+            "gather",
+            k_density.gather_sorted_particles,
+            [
+                self.grid,
+                dt,
+                s.mass,
+                s.boundary_mass,
+                s.positions,
+                s.velocities,
+                s.accelerations,
+                s.phase,
+                self._points,
+                self._motion,
+            ],
+        )
 
     def _profile_start(self) -> float | None:
         if self._pass_seconds is None:
@@ -425,7 +453,7 @@ class Simulation:
             "boundary_volume",
             k_boundary.compute_boundary_mass,
             [
-                self.grid.id,
+                self.grid,
                 self.smoothing_length,
                 self.config.fluid.rest_density,
                 self._akinci,
@@ -443,30 +471,29 @@ class Simulation:
             "density_pressure",
             self._density_kernel,
             [
-                self.grid.id,
+                self.grid,
                 self.smoothing_length,
                 self.config.fluid.rest_density,
                 self._eos_a,
                 self._eos_b,
-                s.mass,
-                s.boundary_mass,
                 self._lower,
                 self._upper,
-                s.positions,
-                s.phase,
+                self._points,
+                self._motion,
                 s.density,
                 s.pressure,
+                self._terms,
             ],
         )
 
-    def _compute_accelerations(self, out: wp.array, dt: float) -> None:
+    def _compute_accelerations(self, out: wp.array) -> None:
         s = self.state
         f = self.config.fluid
         self._launch(
             "fluid_forces",
             self._forces_kernel,
             [
-                self.grid.id,
+                self.grid,
                 self.smoothing_length,
                 f.rest_density,
                 f.viscosity,
@@ -474,17 +501,11 @@ class Simulation:
                 self.sound_speed,
                 self.boundary_viscosity,
                 self.gravity,
-                dt,
-                s.mass,
-                s.boundary_mass,
                 self._lower,
                 self._upper,
-                s.positions,
-                s.velocities,
-                s.accelerations,
-                s.phase,
-                s.density,
-                s.pressure,
+                self._points,
+                self._motion,
+                self._terms,
                 out,
             ],
         )
@@ -493,7 +514,7 @@ class Simulation:
                 "surface_tension",
                 k_forces.add_surface_tension,
                 [
-                    self.grid.id,
+                    self.grid,
                     self.smoothing_length,
                     f.surface_tension,
                     f.surface_threshold / self.smoothing_length,
@@ -522,7 +543,7 @@ class Simulation:
             "erosion",
             k_erosion.erode_solid_samples,
             [
-                self.grid.id,
+                self.grid,
                 self.smoothing_length,
                 dt,
                 self.config.fluid.viscosity,
@@ -553,7 +574,7 @@ class Simulation:
         self._launch(
             "exposure",
             k_erosion.mark_exposed_samples,
-            [self.grid.id, self.smoothing_length, s.positions, s.phase, s.depth, s.exposed],
+            [self.grid, self.smoothing_length, s.positions, s.phase, s.depth, s.exposed],
         )
 
     def _detach(self) -> int:
@@ -570,6 +591,7 @@ class Simulation:
             # The grid still holds the current positions; only phases changed.
             self.detached_count += count
             self._compute_boundary_volume()
+            self._gather(0.0)
             self._compute_density_pressure()
         self._mark_exposed()
         return count
@@ -583,8 +605,9 @@ class Simulation:
             self._compute_boundary_volume()
         if self.has_erosion:
             self._mark_exposed()
+        self._gather(0.0)
         self._compute_density_pressure()
-        self._compute_accelerations(self.state.accelerations, 0.0)
+        self._compute_accelerations(self.state.accelerations)
 
     # ---------------------------------------------------------------------------------------
     # Stepping
@@ -600,7 +623,7 @@ class Simulation:
                 "xsph",
                 k_integrate.compute_xsph_velocity,
                 [
-                    self.grid.id,
+                    self.grid,
                     self.smoothing_length,
                     self.config.fluid.xsph,
                     s.mass,
@@ -618,8 +641,9 @@ class Simulation:
         )
         self._collide_walls()
         self._build_grid()
+        self._gather(dt)
         self._compute_density_pressure()
-        self._compute_accelerations(s.accelerations_new, dt)
+        self._compute_accelerations(s.accelerations_new)
         self._launch(
             "integrate_velocities",
             k_integrate.integrate_velocities,
@@ -674,7 +698,7 @@ class Simulation:
             self.step()
 
     def reorder_particles(self) -> None:
-        """Gather every particle array into hash-grid cell order (then rebuild the grid).
+        """Gather every particle array into the neighbour grid's cell order (then rebuild the grid).
 
         Neighbours in space become neighbours in memory, so the neighbour loops read close
         addresses. Ids travel with their particles; nothing else observes the order. The data
@@ -683,7 +707,8 @@ class Simulation:
         if self.particle_count == 0:
             return
         s = self.state
-        self._launch("reorder", k_reorder.cell_order, [self.grid.id, self._order])
+        self.launch_counts["reorder"] += 1
+        wp.copy(self._order, self.neighbours.order)
         gather = {
             wp.vec3: k_reorder.gather_vec3,
             wp.float32: k_reorder.gather_float,
@@ -910,7 +935,7 @@ class Simulation:
     def restore(self, data) -> None:
         """Continue from :meth:`checkpoint` data (a dict or an opened ``.npz``) of the same scene.
 
-        The result of the continued run equals that of an uninterrupted one: the hash grid is
+        The result of the continued run equals that of an uninterrupted one: the neighbour grid is
         rebuilt at the restored positions, which is where the interrupted run had built it.
         """
         if str(data["fingerprint"]) != self.config_fingerprint():
