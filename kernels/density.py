@@ -15,8 +15,8 @@ import functools
 import warp as wp
 
 from .boundary import near_wall_mask, near_wall_planes, reflect_position, wall_mode
-from .phase import FLUID, SOLID
 from .neighbours import CellGrid, cell_query, query_row
+from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
 wp.set_module_options({"enable_backward": False})

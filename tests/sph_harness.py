@@ -41,9 +41,7 @@ class Particles:
 
     def neighbour_counts(self) -> np.ndarray:
         out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        wp.launch(
-            k_neighbours.count_neighbours, self.n, [self.grid, self.h, self.x, out], device=self.device
-        )
+        wp.launch(k_neighbours.count_neighbours, self.n, [self.grid, self.h, self.x, out], device=self.device)
         return out.numpy()
 
     def neighbour_lists(self, capacity=256) -> list[np.ndarray]:

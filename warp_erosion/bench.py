@@ -406,7 +406,9 @@ def _simulation_runner(
     with _warnings_of("warp_erosion") as warnings:
         sim = Simulation(scene, device=device)
         sim.advance_steps(warmup)  # compiles, captures the graph, loads the check kernel
-    bytes_pp, memory = _memory_per_particle(device, pool_before, (sim, sim.state, sim.neighbours), sim.particle_count)
+    bytes_pp, memory = _memory_per_particle(
+        device, pool_before, (sim, sim.state, sim.neighbours), sim.particle_count
+    )
 
     def batch(sim=sim) -> None:
         # The way frames step: gathered into cell order, replayed as a CUDA graph on CUDA.

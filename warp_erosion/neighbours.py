@@ -90,7 +90,10 @@ class NeighbourGrid:
             )
             wp.utils.radix_sort_pairs(self._keys, self._order, n, 0, self._key_bits)
         wp.launch(
-            k_neighbours.find_cell_starts, self.cell_count + 1, [self._keys, n, self.first], device=self.device
+            k_neighbours.find_cell_starts,
+            self.cell_count + 1,
+            [self._keys, n, self.first],
+            device=self.device,
         )
 
     def describe(self) -> str:
