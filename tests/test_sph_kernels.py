@@ -10,6 +10,7 @@ import itertools
 
 import numpy as np
 import pytest
+import warp as wp
 import reference_sph as ref
 from sph_harness import Particles
 
@@ -57,6 +58,57 @@ def test_grid_negative_coordinates_match_brute_force(device):
         p = Particles(x, 0.1, device, box=((lo,) * 3, (hi,) * 3))
         expected = np.array([len(e) for e in ref.pairwise(x, 0.1)])
         np.testing.assert_array_equal(p.neighbour_counts(), expected)
+
+
+@pytest.mark.parametrize("cell_ratio", [0.25, 0.5, 1.0, 2.5])
+def test_neighbours_do_not_depend_on_cell_size(device, cell_ratio):
+    # Smaller cells only trim the candidates: the neighbours found stay the brute-force ones,
+    # including those in border cells (points outside the box) and in rows cut by the sphere.
+    x, _ = awkward_cloud(seed=4)
+    p = Particles(x, H, device, box=((0.0, 0.0, 0.0), (0.4, 0.4, 0.4)), cell_ratio=cell_ratio)
+    expected = ref.pairwise(x, H)
+    np.testing.assert_array_equal(p.neighbour_counts(), [len(e) for e in expected])
+
+
+def test_grid_sorts_points_into_cells(device):
+    from warp_erosion.neighbours import NeighbourGrid
+
+    rng = np.random.default_rng(6)
+    x = rng.uniform(-0.2, 1.2, (500, 3))  # some outside the box: clamped into border cells
+    grid = NeighbourGrid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 0.1, len(x), device)
+    grid.build(wp.array(x.astype(np.float32), dtype=wp.vec3, device=device))
+    order, first = grid.order.numpy(), grid.first.numpy()
+    assert sorted(order.tolist()) == list(range(len(x)))  # a permutation
+    cells = np.clip(np.floor(x / 0.1), 0, 9).astype(int)
+    key = cells[:, 0] + 10 * (cells[:, 1] + 10 * cells[:, 2])
+    np.testing.assert_array_equal(np.diff(key[order]) >= 0, True)  # slots in cell order
+    assert first[0] == 0 and first[-1] == len(x) and len(first) == 1001
+    np.testing.assert_array_equal(np.diff(first), np.bincount(key, minlength=1000))
+    # Stable: within a cell, particles keep their index order.
+    for c in np.unique(key)[:50]:
+        members = order[first[c] : first[c + 1]]
+        assert np.all(np.diff(members) > 0)
+
+
+def test_grid_coarsens_a_domain_much_larger_than_its_particles():
+    from warp_erosion.neighbours import CELLS_PER_PARTICLE_LIMIT, grid_shape
+
+    size, dims = grid_shape((0.0, 0.0, 0.0), (100.0, 100.0, 100.0), 0.01, 1000)
+    assert size > 0.01 and np.prod(dims) <= CELLS_PER_PARTICLE_LIMIT * 1000 + 4096
+    size, dims = grid_shape((0.0, 0.0, 0.0), (1.0, 0.5, 0.25), 0.1, 1000)
+    assert size == 0.1 and dims == (10, 5, 3)
+
+
+def test_non_finite_particle_finds_no_neighbours_and_spoils_none(device):
+    x, _ = awkward_cloud(seed=7)
+    expected = [len(e) for e in ref.pairwise(x, H)]
+    x[3] = np.nan
+    p = Particles(x, H, device)
+    counts = p.neighbour_counts()
+    assert counts[3] == 0
+    others = np.array([np.count_nonzero(np.linalg.norm(x - x[i], axis=1) < H) for i in range(len(x))])
+    np.testing.assert_array_equal(np.delete(counts, 3), np.delete(others, 3))
+    assert expected != list(counts)  # particle 3 had neighbours before it went bad
 
 
 @pytest.mark.parametrize("eos", ["tait", "ideal_gas"])
