@@ -15,7 +15,7 @@ import functools
 import warp as wp
 
 from .boundary import near_wall_mask, near_wall_planes, reflect_position, wall_mode
-from .neighbours import CellGrid, cell_query, query_row
+from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, cell_query, query_row
 from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
@@ -78,7 +78,11 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
 
     ``eos`` is ``"tait"`` (``eos_a`` = B) or ``"ideal_gas"`` (``eos_a`` = k, ``eos_b`` = p0);
     ``walls`` is ``"box"``, ``"floor"`` or ``"none"``. Besides the state arrays it writes, in
-    slot order, ``(p/ρ², ρ)`` of each fluid particle for the force loop.
+    slot order, ``(p/ρ², ρ)`` of each fluid particle and its neighbour list for the force loop:
+    the slots of the neighbours within h (itself included), entry m of slot k at
+    ``m × slots + k`` (so that a warp's writes and reads are contiguous), at most
+    ``capacity`` = ``neighbours_out.shape[0] / slots`` of them, and their true number (a count
+    above the capacity tells the force kernel to search the grid again instead).
     """
     if eos not in ("tait", "ideal_gas"):
         raise NotImplementedError(f"equation of state {eos!r}")
@@ -86,7 +90,7 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_density_pressure(
         # Model:
         grid: CellGrid,
@@ -104,11 +108,17 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
         pressure_out: wp.array(dtype=float),
         # Out, slot order:
         terms_out: wp.array(dtype=wp.vec2),
+        neighbours_out: wp.array(dtype=wp.int32),
+        neighbour_count_out: wp.array(dtype=wp.int32),
     ):
         k = wp.tid()
         if int(motion_in[k][3]) != FLUID:
             terms_out[k] = wp.vec2(0.0)
+            neighbour_count_out[k] = 0
             return
+        slots_total = points_in.shape[0]
+        capacity = neighbours_out.shape[0] / slots_total
+        count = int(0)
         p4 = points_in[k]
         x = wp.vec3(p4[0], p4[1], p4[2])
         h = smoothing_length
@@ -133,6 +143,9 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
                 # A wall image of j is never nearer than j itself: a candidate beyond h is skipped.
                 if not (r2 < h2):
                     continue
+                if count < capacity:
+                    neighbours_out[count * slots_total + k] = j
+                count += 1
                 lent = n4[3]  # a fluid particle's mass, a solid sample's boundary mass
                 rho += lent * w_poly6(r2, h)
                 if wp.static(with_walls):
@@ -152,5 +165,6 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
         density_out[i] = rho
         pressure_out[i] = p
         terms_out[k] = wp.vec2(p / (rho * rho), rho)
+        neighbour_count_out[k] = count
 
     return compute_density_pressure

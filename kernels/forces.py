@@ -20,7 +20,7 @@ import functools
 import warp as wp
 
 from .boundary import near_wall_mask, near_wall_planes, reflect_position, reflect_velocity, wall_mode
-from .neighbours import CellGrid, cell_query, query_row
+from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, cell_query, query_row
 from .phase import FLUID, SOLID
 from .smoothing import grad_w_poly6, grad_w_spiky, lap_w_poly6, lap_w_viscosity
 
@@ -85,7 +85,7 @@ def fluid_forces_kernel(
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_fluid_forces(
         # Model:
         grid: CellGrid,
@@ -102,6 +102,8 @@ def fluid_forces_kernel(
         points_in: wp.array(dtype=wp.vec4),  # position, lent mass (m_j, or Ψ_b of a solid)
         motion_in: wp.array(dtype=wp.vec4),  # predicted velocity, phase
         terms_in: wp.array(dtype=wp.vec2),  # p/ρ², ρ of a fluid particle
+        neighbours_in: wp.array(dtype=wp.int32),  # neighbour lists (compute_density_pressure)
+        neighbour_count_in: wp.array(dtype=wp.int32),
         # State out:
         accelerations_out: wp.array(dtype=wp.vec3),
     ):
@@ -129,10 +131,25 @@ def fluid_forces_kernel(
         wall_loop_end = int(1)
         if wall_mask != 0:
             wall_loop_end = 8
+        # The density pass listed i's neighbours: loop over the list, so that every thread of a
+        # warp does pair work in every iteration (a grid search spends most iterations on
+        # candidates beyond h, with the threads that found a neighbour working alone). A list
+        # that overflowed its capacity is replaced by the search.
+        slots_total = points_in.shape[0]
+        count = neighbour_count_in[k]
+        listed = count <= neighbours_in.shape[0] / slots_total
         q = cell_query(grid, x, h)
-        for row in range(q.rows):
-            slots = query_row(grid, q, row)
-            for j in range(slots[0], slots[1]):
+        rows = q.rows
+        if listed:
+            rows = 1
+        for row in range(rows):
+            slots = wp.vec2i(0, count)
+            if not listed:
+                slots = query_row(grid, q, row)
+            for t in range(slots[0], slots[1]):
+                j = t
+                if listed:
+                    j = neighbours_in[t * slots_total + k]
                 n4 = points_in[j]
                 x_j = wp.vec3(n4[0], n4[1], n4[2])
                 r = x - x_j

@@ -21,9 +21,13 @@ Kernels launched over the sorted slots read ``i = grid.order[tid]``, so that nei
 threads work on neighbouring particles.
 """
 
+import os
+
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
+
+HOT_KERNEL_OPTIONS = {"enable_backward": False, "fast_math": os.environ.get("WARP_EROSION_FAST_MATH") == "1"}
 
 QUERY_SLACK = wp.constant(0.01)
 """Cells added to a query's reach, so that float32 rounding of a coordinate near a cell face

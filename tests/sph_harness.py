@@ -20,7 +20,17 @@ class Particles:
     """
 
     def __init__(
-        self, positions, h, device, *, mass=None, phase=None, velocities=None, box=None, cell_ratio=0.5
+        self,
+        positions,
+        h,
+        device,
+        *,
+        mass=None,
+        phase=None,
+        velocities=None,
+        box=None,
+        cell_ratio=0.5,
+        list_capacity=64,
     ):
         n = len(positions)
         self.n, self.h, self.device = n, h, device
@@ -36,6 +46,9 @@ class Particles:
         self.neighbours = NeighbourGrid(lower, upper, cell_ratio * h, n, device)
         self.neighbours.build(self.x)
         self.grid = self.neighbours.grid
+        # Neighbour lists from the density kernel to the force kernel (slot order).
+        self.lists = wp.zeros(list_capacity * n, dtype=wp.int32, device=device)
+        self.list_counts = wp.full(n, list_capacity + 1, dtype=wp.int32, device=device)  # none yet
         self.lower = wp.vec3(0.0)
         self.upper = wp.vec3(1.0)
 
@@ -113,6 +126,8 @@ class Particles:
                 rho,
                 p,
                 self.terms,
+                self.lists,
+                self.list_counts,
             ],
             device=self.device,
         )
@@ -135,9 +150,15 @@ class Particles:
             device=self.device,
         )
 
-    def set_density_pressure(self, rho, p) -> None:
+    def set_density_pressure(self, rho, p, lists: bool = True) -> None:
         """Density and pressure given (not computed), in particle order and in the packed
-        slot order the force kernel reads."""
+        slot order the force kernel reads. With ``lists`` a density launch (its values thrown
+        away) lists the neighbours for the force kernel; without, the force kernel searches."""
+        if lists:
+            terms = self.terms if hasattr(self, "terms") else None
+            self.density_pressure()
+            if terms is not None:
+                self.terms = terms
         rho = np.asarray(rho, np.float32)
         p = np.asarray(p, np.float32)
         self.rho = wp.array(rho, dtype=float, device=self.device)
@@ -146,6 +167,9 @@ class Particles:
         with np.errstate(divide="ignore", invalid="ignore"):
             terms = np.stack([p / (rho * rho), rho], axis=1)[order]
         self.terms = wp.array(np.nan_to_num(terms), dtype=wp.vec2, device=self.device)
+        if not lists:
+            capacity = self.lists.shape[0] // max(self.n, 1)
+            self.list_counts.fill_(capacity + 1)  # a count over capacity: the force kernel searches
 
     def accelerations(
         self,
@@ -181,6 +205,8 @@ class Particles:
                 self.points,
                 self.motion,
                 self.terms,
+                self.lists,
+                self.list_counts,
                 out,
             ],
             device=self.device,

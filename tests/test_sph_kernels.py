@@ -10,8 +10,8 @@ import itertools
 
 import numpy as np
 import pytest
-import warp as wp
 import reference_sph as ref
+import warp as wp
 from sph_harness import Particles
 
 H = 0.1
@@ -68,6 +68,18 @@ def test_neighbours_do_not_depend_on_cell_size(device, cell_ratio):
     p = Particles(x, H, device, box=((0.0, 0.0, 0.0), (0.4, 0.4, 0.4)), cell_ratio=cell_ratio)
     expected = ref.pairwise(x, H)
     np.testing.assert_array_equal(p.neighbour_counts(), [len(e) for e in expected])
+
+
+def test_density_pass_lists_the_neighbours(device):
+    x, m = awkward_cloud(seed=8)
+    p = Particles(x, H, device, mass=m)
+    p.density_pressure()
+    order, counts = p.neighbours.order.numpy(), p.list_counts.numpy()
+    table = p.lists.numpy().reshape(64, len(x))  # entry m of slot k at m × slots + k
+    expected = ref.pairwise(x, H)
+    for k, i in enumerate(order):
+        assert counts[k] == len(expected[i])
+        np.testing.assert_array_equal(np.sort(order[table[: counts[k], k]]), np.sort(expected[i]))
 
 
 def test_grid_sorts_points_into_cells(device):
@@ -146,12 +158,18 @@ def test_empty_particle_set_launches_cleanly(device):
     assert p.accelerations(viscosity=0.1).shape == (0, 3)
 
 
-def test_pressure_acceleration_matches_reference(device):
+@pytest.mark.parametrize("lists", ["listed", "searched", "overflowing"])
+def test_pressure_acceleration_matches_reference(device, lists):
+    # The force kernel loops over the density pass's neighbour lists, searches the grid where
+    # there are none, and mixes both where some lists overflow their capacity (here 12).
     x, m = awkward_cloud(seed=1)
-    p = Particles(x, H, device, mass=m)
+    p = Particles(x, H, device, mass=m, list_capacity=12 if lists == "overflowing" else 64)
     rho_ref = ref.density(x, m, H)
     p_ref = ref.pressure_tait(rho_ref, 1.0, 3.0)
-    p.set_density_pressure(rho_ref, p_ref)
+    p.set_density_pressure(rho_ref, p_ref, lists=lists != "searched")
+    if lists == "overflowing":
+        counts = p.list_counts.numpy()
+        assert (counts > 12).any() and (counts <= 12).any()
     a = p.accelerations()
     a_ref = ref.pressure_acceleration(x, m, rho_ref, p_ref, H)
     assert np.all(np.isfinite(a))

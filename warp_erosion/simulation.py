@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -105,6 +106,8 @@ class Simulation:
         cell_ratio: edge of the neighbour grid's cells over h. Any value gives the same
             neighbours; smaller cells trim the candidates a query tests (the rows of cells are
             cut to the query sphere) at the price of more rows per query.
+        list_capacity: neighbours the density pass lists per particle for the force pass
+            (4 bytes each); a particle with more is searched for again. 0 lists none.
 
     Attributes:
         state: the :class:`~warp_erosion.state.ParticleState` (device arrays).
@@ -117,7 +120,14 @@ class Simulation:
         max_speed, max_acceleration: fluid maxima [m/s], [m/s²] at the last check.
     """
 
-    def __init__(self, scene: Scene, device: str | None = "auto", *, cell_ratio: float = 0.5):
+    def __init__(
+        self,
+        scene: Scene,
+        device: str | None = "auto",
+        *,
+        cell_ratio: float = 0.5,
+        list_capacity: int = 64,
+    ):
         self.scene = scene
         self.config = scene.config
         self.device = wp.get_device(resolve_device(device))
@@ -203,6 +213,8 @@ class Simulation:
         self._points = wp.zeros(n, dtype=wp.vec4, device=self.device)
         self._motion = wp.zeros(n, dtype=wp.vec4, device=self.device)
         self._terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
+        self._neighbour_list = wp.zeros(max(0, int(list_capacity)) * n, dtype=wp.int32, device=self.device)
+        self._neighbour_count = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._scratch = {
             dtype: wp.zeros(n, dtype=dtype, device=self.device)
@@ -396,7 +408,18 @@ class Simulation:
     def _launch(self, name: str, kernel, inputs: list, dim: int | None = None) -> None:
         self.launch_counts[name] += 1
         start = self._profile_start()
-        wp.launch(kernel, dim=self.particle_count if dim is None else dim, inputs=inputs, device=self.device)
+        block = (
+            int(os.environ.get("WARP_EROSION_BLOCK_DIM", "256"))
+            if name in ("fluid_forces", "density_pressure")
+            else 256
+        )
+        wp.launch(
+            kernel,
+            dim=self.particle_count if dim is None else dim,
+            inputs=inputs,
+            device=self.device,
+            block_dim=block,
+        )
         self._profile_stop(name, start)
 
     def _build_grid(self) -> None:
@@ -483,6 +506,8 @@ class Simulation:
                 s.density,
                 s.pressure,
                 self._terms,
+                self._neighbour_list,
+                self._neighbour_count,
             ],
         )
 
@@ -506,6 +531,8 @@ class Simulation:
                 self._points,
                 self._motion,
                 self._terms,
+                self._neighbour_list,
+                self._neighbour_count,
                 out,
             ],
         )
