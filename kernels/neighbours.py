@@ -145,35 +145,14 @@ def assign_cells(
     # Out: the sort's keys and values (the first n entries of arrays of 2n).
     keys_out: wp.array(dtype=wp.int32),
     order_out: wp.array(dtype=wp.int32),
+    # In/out: particles per cell (zeroed before), whose exclusive prefix sum is `first`.
+    cell_count: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
-    keys_out[i] = cell_index(grid, positions_in[i])
+    c = cell_index(grid, positions_in[i])
+    keys_out[i] = c
     order_out[i] = i
-
-
-@wp.func
-def first_at_least(keys: wp.array(dtype=wp.int32), count: int, value: int) -> int:
-    """The first index k < count with keys[k] ≥ value, or count if there is none (keys sorted).
-
-    ``wp.lower_bound`` returns at most count - 1, which would put the last cell's end one slot
-    short; this search is over the half-open range.
-    """
-    lower = int(0)
-    upper = count
-    while lower < upper:
-        mid = (lower + upper) / 2
-        if keys[mid] < value:
-            lower = mid + 1
-        else:
-            upper = mid
-    return lower
-
-
-@wp.kernel
-def find_cell_starts(keys: wp.array(dtype=wp.int32), count: int, first_out: wp.array(dtype=wp.int32)):
-    """first_out[c] = the first sorted slot whose cell is ≥ c (one thread per cell, and one more)."""
-    c = wp.tid()
-    first_out[c] = first_at_least(keys, count, c)
+    wp.atomic_add(cell_count, c, 1)
 
 
 # --------------------------------------------------------------------------------------------------

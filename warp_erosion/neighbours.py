@@ -1,8 +1,9 @@
 """The neighbour grid: particles sorted by cell, rebuilt every step (kernels/neighbours.py).
 
-A build is three launches and a sort, with no host synchronisation and no allocation, so it can
-be captured in a CUDA graph: cell keys, a stable radix sort of (key, particle) pairs over only
-the key bits in use, and the first sorted slot of every cell by binary search.
+A build is one launch, a scan and a sort, with no host synchronisation, so it can be captured in
+a CUDA graph: cell keys and particles per cell (atomic counts), their exclusive prefix sum (the
+first sorted slot of every cell), and a stable radix sort of (key, particle) pairs over only the
+key bits in use (so the order within a cell, and every sum over neighbours, is deterministic).
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class NeighbourGrid:
         self._order = wp.zeros(n2, dtype=wp.int32, device=self.device)
         self.order = self._order[: self.capacity]
         self.first = wp.zeros(self.cell_count + 1, dtype=wp.int32, device=self.device)
+        self._cell_count = wp.zeros(self.cell_count + 1, dtype=wp.int32, device=self.device)
         self._key_bits = max(1, int(self.cell_count - 1).bit_length())
         g = k_neighbours.CellGrid()
         g.lower = wp.vec3(*(float(v) for v in lower))
@@ -81,20 +83,17 @@ class NeighbourGrid:
         if n > self.capacity:
             raise ValueError(f"{n} points exceed the grid's capacity of {self.capacity}")
         self.count = n
+        self._cell_count.zero_()
         if n:
             wp.launch(
                 k_neighbours.assign_cells,
                 n,
-                [self.grid, positions, self._keys, self._order],
+                [self.grid, positions, self._keys, self._order, self._cell_count],
                 device=self.device,
             )
             wp.utils.radix_sort_pairs(self._keys, self._order, n, 0, self._key_bits)
-        wp.launch(
-            k_neighbours.find_cell_starts,
-            self.cell_count + 1,
-            [self._keys, n, self.first],
-            device=self.device,
-        )
+        # The last count stays 0, so first[cells] = n.
+        wp.utils.array_scan(self._cell_count, self.first, inclusive=False)
 
     def describe(self) -> str:
         nx, ny, nz = self.dims
@@ -102,4 +101,4 @@ class NeighbourGrid:
 
     @property
     def nbytes(self) -> int:
-        return self._keys.capacity + self._order.capacity + self.first.capacity
+        return self._keys.capacity + self._order.capacity + self.first.capacity + self._cell_count.capacity

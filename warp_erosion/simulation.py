@@ -105,7 +105,8 @@ class Simulation:
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"`` (CUDA when present).
         cell_ratio: edge of the neighbour grid's cells over h. Any value gives the same
             neighbours; smaller cells trim the candidates a query tests (the rows of cells are
-            cut to the query sphere) at the price of more rows per query.
+            cut to the query sphere) at the price of more rows per query. Default: the
+            faster where measured (docs/performance.md), h/2 on CUDA and h on the CPU.
         list_capacity: neighbours the density pass lists per particle for the force pass
             (4 bytes each); a particle with more is searched for again. 0 lists none.
 
@@ -125,7 +126,7 @@ class Simulation:
         scene: Scene,
         device: str | None = "auto",
         *,
-        cell_ratio: float = 0.5,
+        cell_ratio: float | None = None,
         list_capacity: int = 64,
     ):
         self.scene = scene
@@ -166,7 +167,7 @@ class Simulation:
         self.neighbours = NeighbourGrid(
             cfg.domain.lower,
             cfg.domain.upper,
-            cell_ratio * self.smoothing_length,
+            (cell_ratio or (0.5 if self.device.is_cuda else 1.0)) * self.smoothing_length,
             self.particle_count,
             self.device,
         )
