@@ -162,10 +162,11 @@ def compute_boundary_mass(
     h = smoothing_length
     s = float(0.0)
     q = cell_query(grid, x, h)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            j = grid.order[k]
-            if phase_in[j] == SOLID:
-                s += w_poly6(wp.length_sq(x - positions_in[j]), h)
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                j = grid.order[k]
+                if phase_in[j] == SOLID:
+                    s += w_poly6(wp.length_sq(x - positions_in[j]), h)
     boundary_mass_out[i] = rest_density / s

@@ -134,26 +134,27 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
         if wall_mask != 0:
             wall_loop_end = 8
         q = cell_query(grid, x, h)
-        for row in range(q.rows):
-            slots = query_row(grid, q, row)
-            for j in range(slots[0], slots[1]):
-                n4 = points_in[j]
-                x_j = wp.vec3(n4[0], n4[1], n4[2])
-                r2 = wp.length_sq(x - x_j)
-                # A wall image of j is never nearer than j itself: a candidate beyond h is skipped.
-                if not (r2 < h2):
-                    continue
-                if count < capacity:
-                    neighbours_out[count * slots_total + k] = j
-                count += 1
-                lent = n4[3]  # a fluid particle's mass, a solid sample's boundary mass
-                rho += lent * w_poly6(r2, h)
-                if wp.static(with_walls):
-                    # Its images across every combination of the walls near i: the walls mirror
-                    # solids too, or a solid touching a wall leaks there.
-                    for m in range(1, wall_loop_end):
-                        if (m & wall_mask) == m:
-                            rho += lent * w_poly6(wp.length_sq(x - reflect_position(x_j, m, planes)), h)
+        for cz in range(q.lower[2], q.upper[2] + 1):
+            for cy in range(q.lower[1], q.upper[1] + 1):
+                slots = query_row(grid, q, cy, cz)
+                for j in range(slots[0], slots[1]):
+                    n4 = points_in[j]
+                    x_j = wp.vec3(n4[0], n4[1], n4[2])
+                    r2 = wp.length_sq(x - x_j)
+                    # A wall image of j is never nearer than j itself: a candidate beyond h is skipped.
+                    if not (r2 < h2):
+                        continue
+                    if count < capacity:
+                        neighbours_out[count * slots_total + k] = j
+                    count += 1
+                    lent = n4[3]  # a fluid particle's mass, a solid sample's boundary mass
+                    rho += lent * w_poly6(r2, h)
+                    if wp.static(with_walls):
+                        # Its images across every combination of the walls near i: the walls mirror
+                        # solids too, or a solid touching a wall leaks there.
+                        for m in range(1, wall_loop_end):
+                            if (m & wall_mask) == m:
+                                rho += lent * w_poly6(wp.length_sq(x - reflect_position(x_j, m, planes)), h)
         p = float(0.0)
         if wp.static(is_tait):
             p = pressure_tait(rho, rest_density, eos_a)

@@ -57,15 +57,16 @@ def erode_solid_samples(
     v_sum = wp.vec3(0.0)
     w_sum = float(0.0)
     q = cell_query(grid, x, h)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            i = grid.order[k]
-            r2 = wp.length_sq(x - positions_in[i])
-            if r2 < h * h and phase_in[i] == FLUID:  # distance first: most candidates are beyond h
-                w = mass[i] / density_in[i] * w_poly6(r2, h)
-                v_sum += w * velocities_in[i]
-                w_sum += w
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                i = grid.order[k]
+                r2 = wp.length_sq(x - positions_in[i])
+                if r2 < h * h and phase_in[i] == FLUID:  # distance first: most candidates are beyond h
+                    w = mass[i] / density_in[i] * w_poly6(r2, h)
+                    v_sum += w * velocities_in[i]
+                    w_sum += w
     n = normals_in[b]
     v_t = v_sum - wp.dot(v_sum, n) * n
     tau = viscosity * wp.length(v_t) / (0.5 * h)
@@ -129,10 +130,11 @@ def mark_exposed_samples(
         return
     x = positions_in[b]
     q = cell_query(grid, x, h)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            i = grid.order[k]
-            if wp.length_sq(x - positions_in[i]) < h * h and phase_in[i] == FLUID:
-                exposed[b] = 1
-                return
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                i = grid.order[k]
+                if wp.length_sq(x - positions_in[i]) < h * h and phase_in[i] == FLUID:
+                    exposed[b] = 1
+                    return

@@ -139,84 +139,84 @@ def fluid_forces_kernel(
         count = neighbour_count_in[k]
         listed = count <= neighbours_in.shape[0] / slots_total
         q = cell_query(grid, x, h)
-        rows = q.rows
-        if listed:
-            rows = 1
-        for row in range(rows):
-            slots = wp.vec2i(0, count)
-            if not listed:
-                slots = query_row(grid, q, row)
-            for t in range(slots[0], slots[1]):
-                j = t
-                if listed:
-                    j = neighbours_in[t * slots_total + k]
-                n4 = points_in[j]
-                x_j = wp.vec3(n4[0], n4[1], n4[2])
-                r = x - x_j
-                r2 = wp.dot(r, r)
-                # A wall image of j is never nearer to i than j itself (both lie inside the box),
-                # so a candidate beyond h contributes nothing, image or not: skip it before any
-                # other load.
-                if not (r2 < h2):
-                    continue
-                mj4 = motion_in[j]
-                phase_j = int(mj4[3])
-                m_j = n4[3]
-                if phase_j == FLUID:
-                    terms_j = terms_in[j]
-                    rho_j = terms_j[1]
-                    pressure_coef = m_j * (p_term_i + terms_j[0])
-                    viscosity_coef = viscosity * m_j / (rho_i * rho_j)
-                    v_j = wp.vec3(mj4[0], mj4[1], mj4[2])
-                    if j != k:
-                        if wp.static(with_artificial_viscosity):
-                            pressure_coef_ij = pressure_coef + m_j * monaghan_pi(
-                                v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h
-                            )
-                            a -= pressure_coef_ij * grad_w_spiky(r, h)
-                        else:
-                            a -= pressure_coef * grad_w_spiky(r, h)
-                        if wp.static(with_viscosity):
-                            a += (viscosity_coef * lap_w_viscosity(wp.sqrt(r2), h)) * (v_j - v_i)
-                    if wp.static(with_walls):
-                        # Ghosts of j (i's own included) across every combination of near walls.
-                        for m in range(1, wall_loop_end):
-                            if (m & wall_mask) == m:
-                                r_ghost = x - reflect_position(x_j, m, planes)
-                                r2_ghost = wp.dot(r_ghost, r_ghost)
-                                if r2_ghost < h2:
-                                    coef = pressure_coef
-                                    if wp.static(with_artificial_viscosity):
-                                        coef += m_j * monaghan_pi(
-                                            v_i - reflect_velocity(v_j, m),
-                                            r_ghost,
-                                            rho_i,
-                                            rho_j,
-                                            artificial_viscosity,
-                                            sound_speed,
-                                            h,
-                                        )
-                                    a -= coef * grad_w_spiky(r_ghost, h)
-                                    if wp.static(with_viscosity):
-                                        lap = lap_w_viscosity(wp.sqrt(r2_ghost), h)
-                                        a += (viscosity_coef * lap) * (reflect_velocity(v_j, m) - v_i)
-                if wp.static(with_solids):
-                    if phase_j == SOLID:
-                        for m in range(0, wall_loop_end):  # the sample (m = 0) and its wall images
-                            if (m & wall_mask) == m:
-                                a += solid_acceleration(
-                                    x - reflect_position(x_j, m, planes),
-                                    h,
-                                    m_j,  # Ψ_b
-                                    p_term_i,
-                                    v_i,
-                                    rho_i,
-                                    rest_density,
-                                    boundary_viscosity,
-                                    artificial_viscosity,
-                                    sound_speed,
-                                    wp.static(with_artificial_viscosity),
+        if listed:  # one pass of the row loops, over the list
+            q.upper = wp.vec3i(q.upper[0], q.lower[1], q.lower[2])
+        for cz in range(q.lower[2], q.upper[2] + 1):
+            for cy in range(q.lower[1], q.upper[1] + 1):
+                slots = wp.vec2i(0, count)
+                if not listed:
+                    slots = query_row(grid, q, cy, cz)
+                for t in range(slots[0], slots[1]):
+                    j = t
+                    if listed:
+                        j = neighbours_in[t * slots_total + k]
+                    n4 = points_in[j]
+                    x_j = wp.vec3(n4[0], n4[1], n4[2])
+                    r = x - x_j
+                    r2 = wp.dot(r, r)
+                    # A wall image of j is never nearer to i than j itself (both lie inside the box),
+                    # so a candidate beyond h contributes nothing, image or not: skip it before any
+                    # other load.
+                    if not (r2 < h2):
+                        continue
+                    mj4 = motion_in[j]
+                    phase_j = int(mj4[3])
+                    m_j = n4[3]
+                    if phase_j == FLUID:
+                        terms_j = terms_in[j]
+                        rho_j = terms_j[1]
+                        pressure_coef = m_j * (p_term_i + terms_j[0])
+                        viscosity_coef = viscosity * m_j / (rho_i * rho_j)
+                        v_j = wp.vec3(mj4[0], mj4[1], mj4[2])
+                        if j != k:
+                            if wp.static(with_artificial_viscosity):
+                                pressure_coef_ij = pressure_coef + m_j * monaghan_pi(
+                                    v_i - v_j, r, rho_i, rho_j, artificial_viscosity, sound_speed, h
                                 )
+                                a -= pressure_coef_ij * grad_w_spiky(r, h)
+                            else:
+                                a -= pressure_coef * grad_w_spiky(r, h)
+                            if wp.static(with_viscosity):
+                                a += (viscosity_coef * lap_w_viscosity(wp.sqrt(r2), h)) * (v_j - v_i)
+                        if wp.static(with_walls):
+                            # Ghosts of j (i's own included) across every combination of near walls.
+                            for m in range(1, wall_loop_end):
+                                if (m & wall_mask) == m:
+                                    r_ghost = x - reflect_position(x_j, m, planes)
+                                    r2_ghost = wp.dot(r_ghost, r_ghost)
+                                    if r2_ghost < h2:
+                                        coef = pressure_coef
+                                        if wp.static(with_artificial_viscosity):
+                                            coef += m_j * monaghan_pi(
+                                                v_i - reflect_velocity(v_j, m),
+                                                r_ghost,
+                                                rho_i,
+                                                rho_j,
+                                                artificial_viscosity,
+                                                sound_speed,
+                                                h,
+                                            )
+                                        a -= coef * grad_w_spiky(r_ghost, h)
+                                        if wp.static(with_viscosity):
+                                            lap = lap_w_viscosity(wp.sqrt(r2_ghost), h)
+                                            a += (viscosity_coef * lap) * (reflect_velocity(v_j, m) - v_i)
+                    if wp.static(with_solids):
+                        if phase_j == SOLID:
+                            for m in range(0, wall_loop_end):  # the sample (m = 0) and its wall images
+                                if (m & wall_mask) == m:
+                                    a += solid_acceleration(
+                                        x - reflect_position(x_j, m, planes),
+                                        h,
+                                        m_j,  # Ψ_b
+                                        p_term_i,
+                                        v_i,
+                                        rho_i,
+                                        rest_density,
+                                        boundary_viscosity,
+                                        artificial_viscosity,
+                                        sound_speed,
+                                        wp.static(with_artificial_viscosity),
+                                    )
         accelerations_out[i] = a
 
     return compute_fluid_forces
@@ -237,16 +237,17 @@ def colour_field(
     normal = wp.vec3(0.0)
     laplacian = float(0.0)
     q = cell_query(grid, x, h)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            j = grid.order[k]
-            r = x - positions_in[j]
-            if not (wp.dot(r, r) < h * h) or phase_in[j] != FLUID:
-                continue
-            volume = mass[j] / density_in[j]
-            normal += volume * grad_w_poly6(r, h)
-            laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                j = grid.order[k]
+                r = x - positions_in[j]
+                if not (wp.dot(r, r) < h * h) or phase_in[j] != FLUID:
+                    continue
+                volume = mass[j] / density_in[j]
+                normal += volume * grad_w_poly6(r, h)
+                laplacian += volume * lap_w_poly6(wp.dot(r, r), h)
     return wp.vec4(normal[0], normal[1], normal[2], laplacian)
 
 

@@ -88,12 +88,13 @@ def compute_xsph_velocity(
     rho_i = density_in[i]
     dv = wp.vec3(0.0)
     q = cell_query(grid, x, h)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            j = grid.order[k]
-            r2 = wp.length_sq(x - positions_in[j])
-            if j != i and r2 < h * h and phase_in[j] == FLUID:
-                w = w_poly6(r2, h)
-                dv += (mass[j] / (0.5 * (rho_i + density_in[j])) * w) * (velocities_in[j] - v_i)
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                j = grid.order[k]
+                r2 = wp.length_sq(x - positions_in[j])
+                if j != i and r2 < h * h and phase_in[j] == FLUID:
+                    w = w_poly6(r2, h)
+                    dv += (mass[j] / (0.5 * (rho_i + density_in[j])) * w) * (velocities_in[j] - v_i)
     xsph_velocity_out[i] = epsilon * dv

@@ -12,10 +12,11 @@ query sphere through it (PHYSICS.md §8: the distance test stays ours).
 A query of radius h around ``x``::
 
     q = cell_query(grid, x, h)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            j = grid.order[k]          # the particle in sorted slot k
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                j = grid.order[k]          # the particle in sorted slot k
 
 Kernels launched over the sorted slots read ``i = grid.order[tid]``, so that neighbouring
 threads work on neighbouring particles.
@@ -60,10 +61,8 @@ class CellQuery:
     """Radius of the ball in cells (with the rounding slack)."""
     lower: wp.vec3i
     """First cell reached along each axis."""
-    rows_y: int
-    """Rows reached along y."""
-    rows: int
-    """Rows reached in all (along y times along z)."""
+    upper: wp.vec3i
+    """Last cell reached along each axis."""
 
 
 @wp.func
@@ -98,9 +97,11 @@ def cell_query(grid: CellGrid, x: wp.vec3, radius: float) -> CellQuery:
         clamp_cell(q.centre[1] - q.reach, grid.dims[1]),
         clamp_cell(q.centre[2] - q.reach, grid.dims[2]),
     )
-    q.rows_y = clamp_cell(q.centre[1] + q.reach, grid.dims[1]) - q.lower[1] + 1
-    rows_z = clamp_cell(q.centre[2] + q.reach, grid.dims[2]) - q.lower[2] + 1
-    q.rows = q.rows_y * rows_z
+    q.upper = wp.vec3i(
+        clamp_cell(q.centre[0] + q.reach, grid.dims[0]),
+        clamp_cell(q.centre[1] + q.reach, grid.dims[1]),
+        clamp_cell(q.centre[2] + q.reach, grid.dims[2]),
+    )
     return q
 
 
@@ -117,10 +118,8 @@ def gap_to_cell(f: float, cell: int, count: int) -> float:
 
 
 @wp.func
-def query_row(grid: CellGrid, q: CellQuery, row: int) -> wp.vec2i:
-    """Sorted slots [start, end) of the cells of a query's row that the ball reaches."""
-    cy = q.lower[1] + row % q.rows_y
-    cz = q.lower[2] + row / q.rows_y
+def query_row(grid: CellGrid, q: CellQuery, cy: int, cz: int) -> wp.vec2i:
+    """Sorted slots [start, end) of the cells of row (cy, cz) that a query's ball reaches."""
     gy = gap_to_cell(q.centre[1], cy, grid.dims[1])
     gz = gap_to_cell(q.centre[2], cz, grid.dims[2])
     chord2 = q.reach * q.reach - gy * gy - gz * gz
@@ -173,11 +172,12 @@ def count_neighbours(
     r2 = radius * radius
     n = int(0)
     q = cell_query(grid, x, radius)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            if wp.length_sq(positions_in[grid.order[k]] - x) < r2:
-                n += 1
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                if wp.length_sq(positions_in[grid.order[k]] - x) < r2:
+                    n += 1
     counts_out[i] = n
 
 
@@ -197,14 +197,15 @@ def list_neighbours(
     capacity = neighbours_out.shape[1]
     n = int(0)
     q = cell_query(grid, x, radius)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            j = grid.order[k]
-            if wp.length_sq(positions_in[j] - x) < r2:
-                if n < capacity:
-                    neighbours_out[i, n] = j
-                n += 1
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                j = grid.order[k]
+                if wp.length_sq(positions_in[j] - x) < r2:
+                    if n < capacity:
+                        neighbours_out[i, n] = j
+                    n += 1
     counts_out[i] = n
 
 
@@ -224,9 +225,10 @@ def mark_near(
     r2 = radius * radius
     near = int(0)
     q = cell_query(grid, x, radius)
-    for row in range(q.rows):
-        slots = query_row(grid, q, row)
-        for k in range(slots[0], slots[1]):
-            if wp.length_sq(others[grid.order[k]] - x) < r2:
-                near = 1
+    for cz in range(q.lower[2], q.upper[2] + 1):
+        for cy in range(q.lower[1], q.upper[1] + 1):
+            slots = query_row(grid, q, cy, cz)
+            for k in range(slots[0], slots[1]):
+                if wp.length_sq(others[grid.order[k]] - x) < r2:
+                    near = 1
     near_out[i] = near
