@@ -28,7 +28,7 @@ Groups of rows:
   imported on its own so that a missing or unfinished one skips its rows (the reason is printed).
 
 Timing: ``time.perf_counter()`` around a batch of steps, with ``wp.synchronize_device`` before and
-after, after warm-up steps (kernel compile and module load, first hash-grid allocation, the first
+after, after warm-up steps (kernel compile and module load, first grid allocation, the first
 stability check); each row is the median over ``repeats`` batches. Our solver is timed through
 :meth:`Simulation.step` only, so the table measures whatever ``Simulation`` does (graph capture,
 particle sorting, its every-10-steps stability check) without reaching into it.
@@ -118,8 +118,9 @@ PEER_DIFFERENCES = (
     "time; the rows 'ours, …, example_sph's positions' start our solver from the example's exact "
     "initial positions (with our particle mass), so that their ratio compares the solvers, not the "
     "lattice placement.",
-    "Hash grid: the example's 25³ cells of size h alias its 80-high column 4 times (2 at h/2); ours "
-    "sizes the grid from the domain (capped at 2 N^(1/3) + 1 cells an axis: 80³ here).",
+    "Neighbour grid: the example's wp.HashGrid of 25³ cells of size h aliases its 80-high column 4 "
+    "times (2 at h/2); ours is a dense grid over the 80³ box, sorted by cell each step, its cells h/2 "
+    "on CUDA and h on the CPU, coarsened to at most 32 cells per particle (0.78 ≈ h on CUDA here).",
     "Checks: ours reads back a NaN/speed check every 10 steps (a device-to-host copy); the example "
     "checks nothing.",
     "Timing: each of the example's timed frames restarts from its initial positions and "

@@ -15,14 +15,14 @@ import warp as wp
 
 from .kernels import neighbours as k_neighbours
 
-CELLS_PER_PARTICLE_LIMIT = 8
+CELLS_PER_PARTICLE_LIMIT = 32
 """The grid keeps at most this many cells per particle (plus a few thousand): a domain much
 larger than its fluid gets coarser cells rather than an index array that dwarfs the particles."""
 
 
 def grid_shape(lower, upper, cell_size: float, count: int) -> tuple[float, tuple[int, int, int]]:
     """Cell size and cells per axis for a box: ``cell_size`` or, where that would give more than
-    ``CELLS_PER_PARTICLE_LIMIT`` cells per particle, the smallest multiple of it that does not."""
+    ``CELLS_PER_PARTICLE_LIMIT`` cells per particle, the smallest 1.25^k multiple that does not."""
     extent = np.maximum(np.asarray(upper, np.float64) - np.asarray(lower, np.float64), 0.0)
     limit = CELLS_PER_PARTICLE_LIMIT * max(int(count), 1) + 4096
     size = float(cell_size)
