@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -409,18 +408,7 @@ class Simulation:
     def _launch(self, name: str, kernel, inputs: list, dim: int | None = None) -> None:
         self.launch_counts[name] += 1
         start = self._profile_start()
-        block = (
-            int(os.environ.get("WARP_EROSION_BLOCK_DIM", "256"))
-            if name in ("fluid_forces", "density_pressure")
-            else 256
-        )
-        wp.launch(
-            kernel,
-            dim=self.particle_count if dim is None else dim,
-            inputs=inputs,
-            device=self.device,
-            block_dim=block,
-        )
+        wp.launch(kernel, dim=self.particle_count if dim is None else dim, inputs=inputs, device=self.device)
         self._profile_stop(name, start)
 
     def _build_grid(self) -> None:
