@@ -104,14 +104,19 @@ def fluid_forces_kernel(
         terms_in: wp.array(dtype=wp.vec2),  # p/ρ², ρ of a fluid particle
         neighbours_in: wp.array(dtype=wp.int32),  # neighbour lists (compute_density_pressure)
         neighbour_count_in: wp.array(dtype=wp.int32),
-        # State out:
+        # With integrate_dt > 0 the kernel also ends the Velocity Verlet step (no pass needs
+        # the new accelerations before): v += (a + a') dt/2 with `accelerations_out` holding a.
+        integrate_dt: float,
+        # State in/out:
+        velocities: wp.array(dtype=wp.vec3),
         accelerations_out: wp.array(dtype=wp.vec3),
     ):
         k = wp.tid()
         i = grid.order[k]
         m4 = motion_in[k]
         if int(m4[3]) != FLUID:
-            accelerations_out[i] = wp.vec3(0.0)
+            if integrate_dt == 0.0:
+                accelerations_out[i] = wp.vec3(0.0)
             return
         h = smoothing_length
         h2 = h * h
@@ -217,6 +222,8 @@ def fluid_forces_kernel(
                                         sound_speed,
                                         wp.static(with_artificial_viscosity),
                                     )
+        if integrate_dt > 0.0:
+            velocities[i] = velocities[i] + (accelerations_out[i] + a) * (0.5 * integrate_dt)
         accelerations_out[i] = a
 
     return compute_fluid_forces

@@ -207,6 +207,8 @@ class Particles:
                 self.terms,
                 self.lists,
                 self.list_counts,
+                0.0,  # no Verlet velocity update
+                self.v,
                 out,
             ],
             device=self.device,

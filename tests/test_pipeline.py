@@ -38,6 +38,9 @@ def test_zero_surface_tension_launches_no_surface_tension_kernel(device):
     without = _launches_of_one_step(_scene(fluid__surface_tension=0.0), device)
     assert with_st.pop("surface_tension") == 1
     assert "surface_tension" not in without
+    # Without it the force kernel also updates the velocities (nothing adds to a' after it).
+    assert with_st.pop("integrate_velocities") == 1
+    assert "integrate_velocities" not in without
     assert with_st == without  # nothing else differs
 
 
@@ -59,7 +62,8 @@ def test_plan_lists_left_out_passes_with_reasons(device):
     assert plan["density_pressure"].enabled and plan["fluid_forces"].enabled
     # Launches of a step equal the enabled step passes of the plan.
     one = _launches_of_one_step(_scene(domain__walls="none"), device)
-    assert set(one) == {p.name for p in sim.plan() if p.stage == "step" and p.enabled}
+    assert set(one) == {p.name for p in sim.plan() if p.stage == "step" and p.enabled and not p.fused}
+    assert plan["integrate_velocities"].fused  # no surface tension: the force kernel does it
 
 
 def test_blow_up_stops_with_step_time_and_particle(device):
@@ -160,6 +164,25 @@ def test_fast_paths_match_the_plain_path(device, path):
         assert np.abs(a - b).max() < 1e-4, name
     if path == "graph":
         assert fast.launch_counts["fluid_forces"] == plain.launch_counts["fluid_forces"]
+
+
+def test_verlet_velocity_update_in_the_force_kernel_matches_its_own_pass(device):
+    # Without surface tension the force kernel ends the Verlet step itself; forcing the
+    # separate pass (a surface-tension pass that adds exactly 0) must give the same run.
+    scene = _scene(fluid__surface_tension=0.0)
+    fused = Simulation(scene, device)
+    separate = Simulation(scene, device)
+    separate.has_surface_tension = True  # σ = 0: the pass adds nothing
+    for sim in (fused, separate):
+        for _ in range(6):
+            sim.step()
+    assert fused.launch_counts["integrate_velocities"] == 0
+    assert separate.launch_counts["integrate_velocities"] == 6
+    for name in ("positions", "velocities"):
+        # Equal on the CPU; on CUDA the force kernel's fast math may round differently.
+        np.testing.assert_allclose(
+            _by_id(fused, name), _by_id(separate, name), rtol=0, atol=1e-6, err_msg=name
+        )
 
 
 def test_mesh_block_fills_the_mesh_with_fluid(device):

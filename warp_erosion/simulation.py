@@ -54,13 +54,17 @@ class SimulationBlowUp(RuntimeError):
 
 @dataclass(frozen=True)
 class Pass:
-    """One pass of the pipeline: ``stage`` is "setup", "step", "frame" or "check"."""
+    """One pass of the pipeline: ``stage`` is "setup", "step", "frame" or "check".
+
+    ``fused``: the pass runs inside another pass's kernel (``kernel``), not as a launch of its own.
+    """
 
     name: str
     stage: str
     kernel: str
     enabled: bool
     reason: str
+    fused: bool = False
 
 
 @dataclass(frozen=True)
@@ -324,9 +328,11 @@ class Simulation:
             Pass(
                 "integrate_velocities",
                 "step",
-                "integrate_velocities",
+                "integrate_velocities" if self.has_surface_tension else "compute_fluid_forces",
                 True,
-                "Velocity Verlet: v' = v + (a + a') dt/2",
+                "Velocity Verlet: v' = v + (a + a') dt/2"
+                + ("" if self.has_surface_tension else ", in the force kernel (nothing adds to a' after it)"),
+                fused=not self.has_surface_tension,
             ),
             Pass(
                 "erosion",
@@ -500,7 +506,9 @@ class Simulation:
             ],
         )
 
-    def _compute_accelerations(self, out: wp.array) -> None:
+    def _compute_accelerations(self, out: wp.array, integrate_dt: float = 0.0) -> None:
+        """a' into ``out``; with ``integrate_dt`` the force kernel also applies Verlet's
+        velocity update (``out`` then holds a and becomes a')."""
         s = self.state
         f = self.config.fluid
         self._launch(
@@ -522,6 +530,8 @@ class Simulation:
                 self._terms,
                 self._neighbour_list,
                 self._neighbour_count,
+                integrate_dt,
+                s.velocities,
                 out,
             ],
         )
@@ -659,12 +669,16 @@ class Simulation:
         self._build_grid()
         self._gather(dt)
         self._compute_density_pressure()
-        self._compute_accelerations(s.accelerations_new)
-        self._launch(
-            "integrate_velocities",
-            k_integrate.integrate_velocities,
-            [dt, s.phase, s.accelerations_new, s.velocities, s.accelerations],
-        )
+        if self.has_surface_tension:
+            # The surface-tension pass adds to a' before the velocities can be updated.
+            self._compute_accelerations(s.accelerations_new)
+            self._launch(
+                "integrate_velocities",
+                k_integrate.integrate_velocities,
+                [dt, s.phase, s.accelerations_new, s.velocities, s.accelerations],
+            )
+        else:
+            self._compute_accelerations(s.accelerations, integrate_dt=dt)
         if erosion_dt > 0.0:
             self._erode(erosion_dt)
 
