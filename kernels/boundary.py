@@ -19,16 +19,15 @@ as a particle nears the wall the continuum adds density only as fast as the flui
 so a resting column's bottom layer sinks onto the floor and rebounds, and a fluid at rest in a
 box boiled at ~2 m/s mean speed (measured). Ghosts fixed it.
 
-The paper's walls (position projection with restitution) stay as a backstop so that no particle
+The paper's walls (position projection with restitution, in the Verlet position kernel of
+integrate.py) stay as a backstop so that no particle
 ever leaves the box.
 """
-
-import functools
 
 import warp as wp
 
 from .neighbours import CellGrid, cell_query, query_row
-from .phase import FLUID, SOLID
+from .phase import SOLID
 from .smoothing import w_poly6
 
 wp.set_module_options({"enable_backward": False})
@@ -83,47 +82,6 @@ def reflect_velocity(v: wp.vec3, mask: int) -> wp.vec3:
         if (mask >> a) & 1 == 1:
             g[a] = -v[a]
     return g
-
-
-@functools.cache
-def collide_walls_kernel(floor_only: bool):
-    """Kernel projecting fluid particles back inside the domain and reflecting their normal
-    velocity with the restitution coefficient. ``floor_only`` keeps only the ``y = lower.y`` wall."""
-
-    @wp.kernel(module="unique")
-    def collide_walls(
-        # Model:
-        lower: wp.vec3,
-        upper: wp.vec3,
-        restitution: float,
-        # State in:
-        phase_in: wp.array(dtype=wp.int32),
-        # State in/out:
-        positions: wp.array(dtype=wp.vec3),
-        velocities: wp.array(dtype=wp.vec3),
-    ):
-        i = wp.tid()
-        if phase_in[i] != FLUID:
-            return
-        x = positions[i]
-        v = velocities[i]
-        for k in range(3):
-            if wp.static(floor_only):
-                if k != 1:
-                    continue
-            if x[k] < lower[k]:
-                x[k] = lower[k]
-                if v[k] < 0.0:
-                    v[k] = -restitution * v[k]
-            if wp.static(not floor_only):
-                if x[k] > upper[k]:
-                    x[k] = upper[k]
-                    if v[k] > 0.0:
-                        v[k] = -restitution * v[k]
-        positions[i] = x
-        velocities[i] = v
-
-    return collide_walls
 
 
 @wp.kernel

@@ -1,6 +1,6 @@
 """Velocity Verlet, exactly as the paper writes it (§3, Swope et al. 1982).
 
-1. ``x' = x + v dt + a dt²/2``            (:func:`integrate_positions_kernel`)
+1. ``x' = x + v dt + a dt²/2``, walls, grid cells  (:func:`integrate_positions_kernel`)
 2. rebuild neighbours, compute ``a'`` at ``x'``  (density and force kernels)
 3. ``v' = v + (a + a') dt / 2``; ``a ← a'``   (:func:`integrate_velocities`)
 
@@ -12,7 +12,8 @@ import functools
 
 import warp as wp
 
-from .neighbours import CellGrid, cell_query, query_row
+from .boundary import wall_mode
+from .neighbours import CellGrid, cell_index, cell_query, query_row
 from .phase import FLUID
 from .smoothing import w_poly6
 
@@ -20,27 +21,66 @@ wp.set_module_options({"enable_backward": False})
 
 
 @functools.cache
-def integrate_positions_kernel(with_xsph: bool):
-    """Step 1 of Velocity Verlet; with ``with_xsph`` the XSPH correction is added to v."""
+def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
+    """Step 1 of Velocity Verlet, and what follows it on the way, in one pass.
+
+    With ``with_xsph`` the XSPH correction is added to v. ``walls`` ("box", "floor", "none")
+    compiles in the paper's wall projection: a fluid particle that left the box is put back
+    on the wall and its normal velocity reflected with the restitution coefficient (the ghost
+    particles of the density and force kernels keep particles off the walls; this is the
+    backstop). Last, every particle's cell of the neighbour grid is assigned for the sort
+    (``NeighbourGrid.begin`` zeroes the counts before, ``NeighbourGrid.sort`` follows).
+    """
+    with_walls, floor_only = wall_mode(walls)
 
     @wp.kernel(module="unique")
     def integrate_positions(
+        # Model:
         dt: float,
+        domain_lower: wp.vec3,
+        domain_upper: wp.vec3,
+        restitution: float,
+        grid: CellGrid,
         # State in:
         phase_in: wp.array(dtype=wp.int32),
-        velocities_in: wp.array(dtype=wp.vec3),
         accelerations_in: wp.array(dtype=wp.vec3),
         xsph_velocity_in: wp.array(dtype=wp.vec3),
         # State in/out:
         positions: wp.array(dtype=wp.vec3),
+        velocities: wp.array(dtype=wp.vec3),
+        # Out: the neighbour grid's keys, values and (added to) cell counts.
+        cell_keys_out: wp.array(dtype=wp.int32),
+        cell_values_out: wp.array(dtype=wp.int32),
+        cell_counts: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
-        if phase_in[i] != FLUID:
-            return
-        v = velocities_in[i]
-        if wp.static(with_xsph):
-            v = v + xsph_velocity_in[i]
-        positions[i] = positions[i] + v * dt + accelerations_in[i] * (0.5 * dt * dt)
+        x = positions[i]
+        if phase_in[i] == FLUID:
+            v = velocities[i]
+            v_move = v
+            if wp.static(with_xsph):
+                v_move = v + xsph_velocity_in[i]
+            x = x + v_move * dt + accelerations_in[i] * (0.5 * dt * dt)
+            if wp.static(with_walls):
+                for a in range(3):
+                    if wp.static(floor_only):
+                        if a != 1:
+                            continue
+                    if x[a] < domain_lower[a]:
+                        x[a] = domain_lower[a]
+                        if v[a] < 0.0:
+                            v[a] = -restitution * v[a]
+                    if wp.static(not floor_only):
+                        if x[a] > domain_upper[a]:
+                            x[a] = domain_upper[a]
+                            if v[a] > 0.0:
+                                v[a] = -restitution * v[a]
+                velocities[i] = v
+            positions[i] = x
+        c = cell_index(grid, x)
+        cell_keys_out[i] = c
+        cell_values_out[i] = i
+        wp.atomic_add(cell_counts, c, 1)
 
     return integrate_positions
 

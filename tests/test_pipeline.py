@@ -44,12 +44,20 @@ def test_zero_surface_tension_launches_no_surface_tension_kernel(device):
     assert with_st == without  # nothing else differs
 
 
-def test_no_walls_launches_no_wall_kernel(device):
-    walls = _launches_of_one_step(_scene(), device)
-    none = _launches_of_one_step(_scene(domain__walls="none"), device)
-    assert walls.pop("walls") == 1
-    assert "walls" not in none
-    assert walls == none
+def test_no_walls_compiles_no_wall_code(device):
+    # The wall projection lives in the position kernel, compiled in only for walls; the ghost
+    # images only in the density and force kernels of a scene with walls.
+    walls = Simulation(_scene(), device)
+    none = Simulation(_scene(domain__walls="none"), device)
+    for sim in (walls, none):
+        before = dict(sim.launch_counts)
+        sim.step()
+        sim.launches = {k: v - before.get(k, 0) for k, v in sim.launch_counts.items() if v > before.get(k, 0)}
+    assert "walls" not in walls.launches and walls.launches == none.launches
+    for name in ("_positions_kernel", "_density_kernel", "_forces_kernel"):
+        assert getattr(walls, name) is not getattr(none, name), name
+    plan_walls = {p.name: p for p in walls.plan()}["walls"]
+    assert plan_walls.enabled and plan_walls.fused and plan_walls.kernel == "integrate_positions"
 
 
 def test_plan_lists_left_out_passes_with_reasons(device):

@@ -51,11 +51,11 @@ class NeighbourGrid:
         self.cell_size, self.dims = grid_shape(lower, upper, cell_size, self.capacity)
         self.cell_count = self.dims[0] * self.dims[1] * self.dims[2]
         n2 = max(2 * self.capacity, 2)
-        self._keys = wp.zeros(n2, dtype=wp.int32, device=self.device)
-        self._order = wp.zeros(n2, dtype=wp.int32, device=self.device)
-        self.order = self._order[: self.capacity]
+        self.keys = wp.zeros(n2, dtype=wp.int32, device=self.device)
+        self.values = wp.zeros(n2, dtype=wp.int32, device=self.device)
+        self.order = self.values[: self.capacity]  # sorted, the first `capacity` of the values
         self.first = wp.zeros(self.cell_count + 1, dtype=wp.int32, device=self.device)
-        self._cell_count = wp.zeros(self.cell_count + 1, dtype=wp.int32, device=self.device)
+        self.cell_counts = wp.zeros(self.cell_count + 1, dtype=wp.int32, device=self.device)
         self._key_bits = max(1, int(self.cell_count - 1).bit_length())
         g = k_neighbours.CellGrid()
         g.lower = wp.vec3(*(float(v) for v in lower))
@@ -80,25 +80,39 @@ class NeighbourGrid:
     def build(self, positions: wp.array, count: int | None = None) -> None:
         """Sort the first ``count`` (default all) of ``positions`` into their cells."""
         n = positions.shape[0] if count is None else int(count)
-        if n > self.capacity:
-            raise ValueError(f"{n} points exceed the grid's capacity of {self.capacity}")
-        self.count = n
-        self._cell_count.zero_()
+        self.begin()
         if n:
             wp.launch(
                 k_neighbours.assign_cells,
                 n,
-                [self.grid, positions, self._keys, self._order, self._cell_count],
+                [self.grid, positions, self.keys, self.values, self.cell_counts],
                 device=self.device,
             )
-            wp.utils.radix_sort_pairs(self._keys, self._order, n, 0, self._key_bits)
+        self.sort(n)
+
+    def begin(self) -> None:
+        """Zero the cell counts, before a kernel assigns the cells (``assign_cells`` or a kernel
+        that does it on the way, such as the Verlet position update): it writes ``keys[i]`` (the
+        cell of particle i), ``values[i] = i`` and adds 1 to ``cell_counts[key]``."""
+        self.cell_counts.zero_()
+
+    def sort(self, count: int) -> None:
+        """Finish a build whose first ``count`` cells were assigned since :meth:`begin`."""
+        if count > self.capacity:
+            raise ValueError(f"{count} points exceed the grid's capacity of {self.capacity}")
+        self.count = int(count)
+        if count:
+            wp.utils.radix_sort_pairs(self.keys, self.values, count, 0, self._key_bits)
         # The last count stays 0, so first[cells] = n.
-        wp.utils.array_scan(self._cell_count, self.first, inclusive=False)
+        wp.utils.array_scan(self.cell_counts, self.first, inclusive=False)
 
     def describe(self) -> str:
         nx, ny, nz = self.dims
-        return f"{nx}×{ny}×{nz} cells of {self.cell_size:g} m, particles sorted by cell each build"
+        return (
+            f"{nx}×{ny}×{nz} cells of {self.cell_size:g} m, particles sorted by cell each step "
+            "(cells assigned in the position kernel)"
+        )
 
     @property
     def nbytes(self) -> int:
-        return self._keys.capacity + self._order.capacity + self.first.capacity + self._cell_count.capacity
+        return self.keys.capacity + self.values.capacity + self.first.capacity + self.cell_counts.capacity

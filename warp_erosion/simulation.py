@@ -182,10 +182,7 @@ class Simulation:
         self._forces_kernel = k_forces.fluid_forces_kernel(
             self.has_viscosity, self.has_solids, cfg.domain.walls, self.has_artificial_viscosity
         )
-        self._positions_kernel = k_integrate.integrate_positions_kernel(self.has_xsph)
-        self._walls_kernel = (
-            k_boundary.collide_walls_kernel(cfg.domain.walls == "floor") if self.has_walls else None
-        )
+        self._positions_kernel = k_integrate.integrate_positions_kernel(self.has_xsph, cfg.domain.walls)
         rates = [obj.config.erosion_rate for obj in scene.solids] or [0.0]
         self._erosion_rate = wp.array(np.asarray(rates, np.float32), dtype=float, device=self.device)
         akinci = [int(obj.config.sampling == "surface") for obj in scene.solids] or [0]
@@ -268,17 +265,19 @@ class Simulation:
             Pass(
                 "walls",
                 "step",
-                "collide_walls",
+                "integrate_positions",
                 self.has_walls,
                 f'[domain].walls = "{walls}": ghost particles in the density and force kernels, '
-                f"projection with restitution {self.config.domain.restitution}"
+                f"projection with restitution {self.config.domain.restitution} compiled into the "
+                "position kernel"
                 if self.has_walls
-                else '[domain].walls = "none"',
+                else '[domain].walls = "none": no ghosts, no projection compiled in',
+                fused=True,
             ),
             Pass(
                 "neighbour_grid",
                 "step",
-                "assign_cells + radix sort + find_cell_starts",
+                "radix sort + scan",
                 True,
                 self.neighbours.describe(),
             ),
@@ -417,10 +416,15 @@ class Simulation:
         wp.launch(kernel, dim=self.particle_count if dim is None else dim, inputs=inputs, device=self.device)
         self._profile_stop(name, start)
 
-    def _build_grid(self) -> None:
+    def _build_grid(self, assigned: bool = False) -> None:
+        """Sort the particles into the neighbour grid's cells; ``assigned``: the Verlet
+        position kernel has assigned the cells already."""
         self.launch_counts["neighbour_grid"] += 1
         start = self._profile_start()
-        self.neighbours.build(self.state.positions)
+        if assigned:
+            self.neighbours.sort(self.particle_count)
+        else:
+            self.neighbours.build(self.state.positions)
         self._profile_stop("neighbour_grid", start)
 
     def _gather(self, dt: float) -> None:
@@ -552,17 +556,6 @@ class Simulation:
                 ],
             )
 
-    def _collide_walls(self) -> None:
-        if self._walls_kernel is None:
-            return
-        d = self.config.domain
-        s = self.state
-        self._launch(
-            "walls",
-            self._walls_kernel,
-            [self._lower, self._upper, d.restitution, s.phase, s.positions, s.velocities],
-        )
-
     def _erode(self, dt: float) -> None:
         s = self.state
         self._launch(
@@ -660,13 +653,29 @@ class Simulation:
                     s.xsph_velocity,
                 ],
             )
+        # Positions, walls and the grid's cell keys in one pass, then the grid's sort.
+        g = self.neighbours
+        g.begin()
         self._launch(
             "integrate_positions",
             self._positions_kernel,
-            [dt, s.phase, s.velocities, s.accelerations, s.xsph_velocity, s.positions],
+            [
+                dt,
+                self._lower,
+                self._upper,
+                self.config.domain.restitution,
+                self.grid,
+                s.phase,
+                s.accelerations,
+                s.xsph_velocity,
+                s.positions,
+                s.velocities,
+                g.keys,
+                g.values,
+                g.cell_counts,
+            ],
         )
-        self._collide_walls()
-        self._build_grid()
+        self._build_grid(assigned=True)
         self._gather(dt)
         self._compute_density_pressure()
         if self.has_surface_tension:
