@@ -16,13 +16,28 @@ PI = wp.constant(math.pi)
 
 
 @wp.func
+def pow6(h: float) -> float:
+    """h⁶ by multiplication: exact to float32 rounding even where fast math makes ``wp.pow``
+    approximate (an error of ~50 ulp at h⁹ with CUDA's __powf), and cheaper."""
+    h2 = h * h
+    return h2 * h2 * h2
+
+
+@wp.func
+def pow9(h: float) -> float:
+    """h⁹ by multiplication (see :func:`pow6`)."""
+    h3 = h * h * h
+    return h3 * h3 * h3
+
+
+@wp.func
 def w_poly6(r2: float, h: float) -> float:
     """Poly6 kernel ``315/(64π h⁹) (h² - r²)³`` of the squared distance ``r2`` (paper eq. density)."""
     h2 = h * h
     if not (r2 < h2):
         return 0.0
     d = h2 - r2
-    return 315.0 / (64.0 * PI * wp.pow(h, 9.0)) * d * d * d
+    return 315.0 / (64.0 * PI * pow9(h)) * d * d * d
 
 
 @wp.func
@@ -33,7 +48,7 @@ def grad_w_poly6(r: wp.vec3, h: float) -> wp.vec3:
     if not (r2 < h2):
         return wp.vec3(0.0)
     d = h2 - r2
-    return (-945.0 / (32.0 * PI * wp.pow(h, 9.0)) * d * d) * r
+    return (-945.0 / (32.0 * PI * pow9(h)) * d * d) * r
 
 
 @wp.func
@@ -42,7 +57,7 @@ def lap_w_poly6(r2: float, h: float) -> float:
     h2 = h * h
     if not (r2 < h2):
         return 0.0
-    return -945.0 / (32.0 * PI * wp.pow(h, 9.0)) * (h2 - r2) * (3.0 * h2 - 7.0 * r2)
+    return -945.0 / (32.0 * PI * pow9(h)) * (h2 - r2) * (3.0 * h2 - 7.0 * r2)
 
 
 @wp.func
@@ -56,7 +71,7 @@ def grad_w_spiky(r: wp.vec3, h: float) -> wp.vec3:
     if not (d < h) or d <= 1.0e-12 * h:
         return wp.vec3(0.0)
     q = h - d
-    return (-45.0 / (PI * wp.pow(h, 6.0)) * q * q / d) * r
+    return (-45.0 / (PI * pow6(h)) * q * q / d) * r
 
 
 @wp.func
@@ -64,4 +79,4 @@ def lap_w_viscosity(d: float, h: float) -> float:
     """Viscosity-kernel Laplacian ``45/(π h⁶) (h - |r|)`` (paper, viscosity force)."""
     if not (d < h):
         return 0.0
-    return 45.0 / (PI * wp.pow(h, 6.0)) * (h - d)
+    return 45.0 / (PI * pow6(h)) * (h - d)
