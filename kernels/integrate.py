@@ -13,7 +13,7 @@ import functools
 import warp as wp
 
 from .boundary import wall_mode
-from .neighbours import CellGrid, cell_index, cell_query, query_row
+from .neighbours import CellGrid, assign_cell, cell_query, query_row
 from .phase import FLUID
 from .smoothing import w_poly6
 
@@ -77,10 +77,7 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
                                 v[a] = -restitution * v[a]
                 velocities[i] = v
             positions[i] = x
-        c = cell_index(grid, x)
-        cell_keys_out[i] = c
-        cell_values_out[i] = i
-        wp.atomic_add(cell_counts, c, 1)
+        assign_cell(grid, i, x, cell_keys_out, cell_values_out, cell_counts)
 
     return integrate_positions
 

@@ -138,21 +138,34 @@ def query_row(grid: CellGrid, q: CellQuery, cy: int, cz: int) -> wp.vec2i:
 # --------------------------------------------------------------------------------------------------
 
 
+@wp.func
+def assign_cell(
+    grid: CellGrid,
+    i: int,
+    x: wp.vec3,
+    keys_out: wp.array(dtype=wp.int32),
+    values_out: wp.array(dtype=wp.int32),
+    cell_counts: wp.array(dtype=wp.int32),
+):
+    """Enter particle i at ``x`` for the sort: its cell as key, i as value, one more in its cell."""
+    c = cell_index(grid, x)
+    keys_out[i] = c
+    values_out[i] = i
+    wp.atomic_add(cell_counts, c, 1)
+
+
 @wp.kernel
 def assign_cells(
     grid: CellGrid,
     positions_in: wp.array(dtype=wp.vec3),
     # Out: the sort's keys and values (the first n entries of arrays of 2n).
     keys_out: wp.array(dtype=wp.int32),
-    order_out: wp.array(dtype=wp.int32),
+    values_out: wp.array(dtype=wp.int32),
     # In/out: particles per cell (zeroed before), whose exclusive prefix sum is `first`.
-    cell_count: wp.array(dtype=wp.int32),
+    cell_counts: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
-    c = cell_index(grid, positions_in[i])
-    keys_out[i] = c
-    order_out[i] = i
-    wp.atomic_add(cell_count, c, 1)
+    assign_cell(grid, i, positions_in[i], keys_out, values_out, cell_counts)
 
 
 # --------------------------------------------------------------------------------------------------
