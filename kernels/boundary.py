@@ -10,7 +10,7 @@ a fluid on the floor alone stayed stable. A particle near a wall therefore
 sees a full kernel: the first lattice layer, half a spacing from the wall, starts at exactly the
 interior density, and a particle pressed against the wall meets its own ghost, whose pressure
 pushes it back ever harder as it comes closer. The mirror of j is never closer to i than j
-itself, so the ghosts that matter are found among i's ordinary hash-grid neighbours: walls cost
+itself, so the ghosts that matter are found among i's ordinary grid neighbours: walls cost
 no extra particles and no extra query.
 
 We tried first a rest-density continuum behind each wall (closed-form integrals of the poly6

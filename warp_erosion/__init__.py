@@ -25,6 +25,7 @@ from .config import (
     load_scene_config,
 )
 from .mesh import BUILTIN_MESHES, MeshError, TriangleMesh, load_mesh
+from .neighbours import NeighbourGrid
 from .render import Camera, Image, Light, RenderSettings, color_by, render_splats, save_png
 from .sampling import (
     SurfaceSamples,
@@ -65,6 +66,7 @@ __all__ = [
     "Scene",
     "SceneConfig",
     "SceneError",
+    "NeighbourGrid",
     "Simulation",
     "SimulationBlowUp",
     "SimulationConfig",
