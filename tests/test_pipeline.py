@@ -193,6 +193,17 @@ def test_verlet_velocity_update_in_the_force_kernel_matches_its_own_pass(device)
         )
 
 
+@pytest.mark.parametrize("ratio", [1.5, 2.0, 3.0])
+def test_neighbour_lists_hold_every_neighbour_of_a_settling_fluid(device, ratio):
+    # The default capacity (1.5 × the lattice sites within h) leaves room for compression:
+    # no particle of a column settling on the floor needs the force kernel's fallback search.
+    sim = Simulation(_scene(fluid__smoothing_ratio=ratio), device)
+    for _ in range(20):
+        sim.step()
+    counts = sim._neighbour_count.numpy()
+    assert 0 < counts.max() <= sim.list_capacity
+
+
 def test_mesh_block_fills_the_mesh_with_fluid(device):
     data = copy.deepcopy(BASE)
     data["domain"]["upper"] = [0.4, 0.4, 0.4]

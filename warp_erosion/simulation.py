@@ -100,6 +100,14 @@ def resolve_device(device: str | None) -> str:
     raise SceneError(f"device {device!r}: expected cpu, cuda, cuda:N or auto")
 
 
+def default_list_capacity(smoothing_ratio: float) -> int:
+    """Neighbour-list entries per particle: 1.5 × the lattice sites within h of a particle,
+    (4/3)π (h/spacing)³ (about 34 at h = 2 spacings: capacity 56), rounded up to a multiple of 8,
+    at least 32. A fluid compressed or crowded by solid samples beyond that is searched again."""
+    sites = 4.0 / 3.0 * math.pi * float(smoothing_ratio) ** 3
+    return max(32, 8 * math.ceil(1.5 * sites / 8.0))
+
+
 class Simulation:
     """An SPH simulation of a :class:`~warp_erosion.scene.Scene` on a Warp device.
 
@@ -111,7 +119,8 @@ class Simulation:
             cut to the query sphere) at the price of more rows per query. Default: the
             faster where measured (docs/performance.md), h/2 on CUDA and h on the CPU.
         list_capacity: neighbours the density pass lists per particle for the force pass
-            (4 bytes each); a particle with more is searched for again. 0 lists none.
+            (4 bytes each); a particle with more is searched for again. 0 lists none. Default:
+            :func:`default_list_capacity` of the scene's smoothing ratio (56 at h = 2 spacings).
 
     Attributes:
         state: the :class:`~warp_erosion.state.ParticleState` (device arrays).
@@ -130,7 +139,7 @@ class Simulation:
         device: str | None = "auto",
         *,
         cell_ratio: float | None = None,
-        list_capacity: int = 64,
+        list_capacity: int | None = None,
     ):
         self.scene = scene
         self.config = scene.config
@@ -214,7 +223,10 @@ class Simulation:
         self._points = wp.zeros(n, dtype=wp.vec4, device=self.device)
         self._motion = wp.zeros(n, dtype=wp.vec4, device=self.device)
         self._terms = wp.zeros(n, dtype=wp.vec2, device=self.device)
-        self._neighbour_list = wp.zeros(max(0, int(list_capacity)) * n, dtype=wp.int32, device=self.device)
+        if list_capacity is None:
+            list_capacity = default_list_capacity(fluid.smoothing_ratio)
+        self.list_capacity = max(0, int(list_capacity))
+        self._neighbour_list = wp.zeros(self.list_capacity * n, dtype=wp.int32, device=self.device)
         self._neighbour_count = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._scratch = {
