@@ -408,7 +408,7 @@ def _simulation_runner(
         sim = Simulation(scene, device=device)
         sim.advance_steps(warmup)  # compiles, captures the graph, loads the check kernel
     bytes_pp, memory = _memory_per_particle(
-        device, pool_before, (sim, sim.state, sim.neighbours), sim.particle_count
+        device, pool_before, (sim, sim.state, sim.neighbours, sim._arrays_sorted), sim.particle_count
     )
 
     def batch(sim=sim) -> None:

@@ -100,6 +100,15 @@ def resolve_device(device: str | None) -> str:
     raise SceneError(f"device {device!r}: expected cpu, cuda, cuda:N or auto")
 
 
+def _particle_arrays(state: ParticleState, copy: bool = False) -> k_reorder.ParticleArrays:
+    """The persistent arrays of ``state`` in one struct (with ``copy``: new arrays like them)."""
+    arrays = k_reorder.ParticleArrays()
+    for name in ParticleState.PERSISTENT:
+        array = getattr(state, name)
+        setattr(arrays, name, wp.empty_like(array) if copy else array)
+    return arrays
+
+
 def default_list_capacity(smoothing_ratio: float) -> int:
     """Neighbour-list entries per particle: 1.5 × the lattice sites within h of a particle,
     (4/3)π (h/spacing)³ (about 34 at h = 2 spacings: capacity 56), rounded up to a multiple of 8,
@@ -229,10 +238,9 @@ class Simulation:
         self._neighbour_list = wp.zeros(self.list_capacity * n, dtype=wp.int32, device=self.device)
         self._neighbour_count = wp.zeros(n, dtype=wp.int32, device=self.device)
         self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
-        self._scratch = {
-            dtype: wp.zeros(n, dtype=dtype, device=self.device)
-            for dtype in (wp.vec3, wp.float32, wp.int32, wp.int64)
-        }
+        # The persistent arrays, and a second set that reordering gathers into and copies back.
+        self._arrays = _particle_arrays(self.state)
+        self._arrays_sorted = _particle_arrays(self.state, copy=True)
         self._initialise()
 
     # ---------------------------------------------------------------------------------------
@@ -757,25 +765,21 @@ class Simulation:
         """
         if self.particle_count == 0:
             return
-        s = self.state
         self.launch_counts["reorder"] += 1
         wp.copy(self._order, self.neighbours.order)
-        gather = {
-            wp.vec3: k_reorder.gather_vec3,
-            wp.float32: k_reorder.gather_float,
-            wp.int32: k_reorder.gather_int32,
-            wp.int64: k_reorder.gather_int64,
-        }
-        for name in self._REORDERED:
-            array = getattr(s, name)
-            scratch = self._scratch[array.dtype]
-            wp.launch(
-                gather[array.dtype], self.particle_count, [self._order, array, scratch], device=self.device
-            )
-            wp.copy(array, scratch)
+        wp.launch(
+            k_reorder.gather_particles,
+            self.particle_count,
+            [self._order, self._arrays, self._arrays_sorted],
+            device=self.device,
+        )
+        wp.launch(
+            k_reorder.copy_particles,
+            self.particle_count,
+            [self._arrays_sorted, self._arrays],
+            device=self.device,
+        )
         self._build_grid()
-
-    _REORDERED = ParticleState.PERSISTENT
 
     def advance_steps(self, count: int) -> None:
         """Advance ``count`` steps of the current dt the way frames do (cell-order gather
