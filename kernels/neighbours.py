@@ -7,7 +7,7 @@ the linear cell index ``cx + nx (cy + ny cz)`` (a stable radix sort, so the resu
 deterministic), and ``first[c]`` holds the first sorted slot of cell ``c`` (``first[cells]`` =
 the particle count). The cells of one x-row are then one run of slots, so a query visits a few
 rows of contiguous memory instead of 27 separate cells, and trims each row to the chord of the
-query sphere through it (PHYSICS.md §8: the distance test stays ours).
+query sphere through it (../shared/design/PHYSICS.md §8: the distance test stays ours).
 
 A query of radius h around ``x``::
 
