@@ -67,7 +67,8 @@ def _print_plan(sim) -> None:
         for p in sim.plan():
             if p.stage == stage:
                 mark = "run " if p.enabled else "skip"
-                print(f"  [{mark}] {p.name:<22} {p.kernel:<26} {p.reason}")
+                kernel = f"in {p.kernel}" if p.fused else p.kernel
+                print(f"  [{mark}] {p.name:<22} {kernel:<26} {p.reason}")
 
 
 def main(argv: list[str] | None = None) -> int:
