@@ -1,0 +1,192 @@
+"""Accuracy and stability studies: error against wall time, and what stiff or extreme scenes do.
+
+    python -m warp_erosion.study accuracy [--device cpu|cuda|auto] [--quick] [--docs DIR]
+    python -m warp_erosion.study stability [--device cpu|cuda|auto] [--quick] [--docs DIR]
+
+``accuracy`` runs three validation cases (../shared/design/PHYSICS.md §4) over a grid of settings
+and times each run:
+
+- **dam break** (Martin & Moyce 1952): the surge front Z = x_front/a against T = t sqrt(2g/a),
+  compared at every measured T of both series (MAE, RMSE and max error of Z);
+- **hydrostatic column**: a column relaxed to rest in a box; L2 relative error of the pressure
+  against ρ0 g (H - y), max |ρ/ρ0 - 1| and the drift of the column height (its volume);
+- **surface sampling**: total-variation distance between the per-triangle sample fractions and
+  the area fractions of the bunny, against the sample count, beside its expected value for an
+  ideal area-weighted sampler.
+
+It computes the Pareto front (wall time, error) of each case, writes Markdown tables and a log-log
+plot (``docs/images/accuracy_<device>.png``, needs matplotlib: ``pip install warp_erosion[study]``)
+into ``docs/accuracy.md``. ``stability`` runs :data:`STABILITY_CASES` and writes
+``docs/stability.md``. Each report keeps one section per device, so a run on ``cuda`` replaces the
+CUDA section and leaves the CPU one. A full run writes into ``./docs`` unless ``--docs`` says
+elsewhere; ``--quick`` (fewer, coarser settings) writes only where ``--docs`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import warp as wp
+
+from ..config import SceneError
+from ..simulation import resolve_device
+from .accuracy import (
+    AccuracyPlan,
+    accuracy_study,
+    add_pareto_flags,
+    add_self_convergence,
+    run_dam_break,
+    run_hydrostatic,
+    run_sampling,
+)
+from .metrics import (
+    binomial_mean_absolute_deviation,
+    compare_front,
+    expected_tv_distance,
+    find_reference_data,
+    internal_energy,
+    load_martin_moyce,
+    pareto_front,
+    spiky_gradient_moment,
+    surge_front,
+)
+from .report import (
+    ACCURACY_INTRO,
+    STABILITY_INTRO,
+    _device_label,
+    accuracy_findings,
+    accuracy_markdown,
+    plot_accuracy,
+    run_metadata,
+    stability_markdown,
+    write_report,
+)
+from .scenes import dam_break_scene, has_config_key, hydrostatic_scene
+from .stability import (
+    ALLOWED_OUTCOMES,
+    CLAMPED,
+    NOT_AVAILABLE,
+    STABILITY_CASES,
+    STABLE,
+    STOPPED,
+    StabilityCase,
+    run_stability_case,
+    stability_study,
+)
+
+__all__ = [
+    "ALLOWED_OUTCOMES",
+    "CLAMPED",
+    "NOT_AVAILABLE",
+    "STABILITY_CASES",
+    "STABLE",
+    "STOPPED",
+    "AccuracyPlan",
+    "StabilityCase",
+    "accuracy_findings",
+    "accuracy_markdown",
+    "accuracy_study",
+    "add_pareto_flags",
+    "add_self_convergence",
+    "binomial_mean_absolute_deviation",
+    "compare_front",
+    "dam_break_scene",
+    "expected_tv_distance",
+    "find_reference_data",
+    "has_config_key",
+    "hydrostatic_scene",
+    "internal_energy",
+    "load_martin_moyce",
+    "main",
+    "pareto_front",
+    "plot_accuracy",
+    "run_dam_break",
+    "run_hydrostatic",
+    "run_sampling",
+    "run_stability_case",
+    "spiky_gradient_moment",
+    "stability_markdown",
+    "stability_study",
+    "surge_front",
+    "write_report",
+]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m warp_erosion.study", description=__doc__.splitlines()[0])
+    p.add_argument("study", choices=("accuracy", "stability"))
+    p.add_argument("--device", default="auto", help="cpu, cuda, cuda:N or auto (default: auto)")
+    p.add_argument("--quick", action="store_true", help="fewer, coarser settings; no report unless --docs")
+    p.add_argument("--docs", default=None, help="folder of the reports (default: ./docs; none with --quick)")
+    p.add_argument("--json", default=None, help="also save the raw results to this JSON file")
+    p.add_argument(
+        "--render", default=None, metavar="JSON", help="run nothing: write the reports from a --json file"
+    )
+    return p
+
+
+def _write_reports(study: str, results: Any, meta: dict[str, str], docs: Path | None) -> None:
+    if study == "accuracy":
+        add_pareto_flags(results)  # again: a --render of an older file gets every flag
+        section = accuracy_markdown(results, meta)
+        print("\n" + section)
+        if docs is None:
+            return
+        write_report(docs / "accuracy.md", ACCURACY_INTRO, section, meta["label"])
+        png = docs / "images" / f"accuracy_{meta['label']}.png"
+        if plot_accuracy(results, png, f"warp_erosion: error against wall time, {meta['device']}"):
+            print(f"wrote {docs / 'accuracy.md'} and {png}")
+        else:
+            print(
+                f"wrote {docs / 'accuracy.md'}; no plot: matplotlib is missing (pip install 'warp_erosion[study]')"
+            )
+    else:
+        section = stability_markdown(results, meta)
+        print("\n" + section)
+        if docs is not None:
+            write_report(docs / "stability.md", STABILITY_INTRO, section, meta["label"])
+            print(f"wrote {docs / 'stability.md'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    wp.config.quiet = True
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
+    docs = Path(args.docs) if args.docs is not None else (None if args.quick else Path("docs"))
+    if args.render is not None:
+        saved = json.loads(Path(args.render).read_text(encoding="utf-8"))
+        if saved["study"] != args.study:
+            print(f"error: {args.render} holds a {saved['study']} study, not {args.study}", file=sys.stderr)
+            return 2
+        _write_reports(args.study, saved["results"], saved["meta"], docs)
+        return 0
+    try:
+        device = resolve_device(args.device)
+    except SceneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    command = " ".join(
+        ["python -m warp_erosion.study", args.study, f"--device {_device_label(device)}"]
+        + (["--quick"] if args.quick else [])
+    )
+    meta = run_metadata(device, command)
+    print(f"{args.study} study on {meta['device']}")
+    if args.study == "accuracy":
+        results: Any = accuracy_study(device, AccuracyPlan.quick() if args.quick else AccuracyPlan())
+    else:
+        results = stability_study(device, cheap_only=args.quick)
+    if args.json is not None:
+        Path(args.json).write_text(
+            json.dumps({"study": args.study, "meta": meta, "results": results}, indent=1), encoding="utf-8"
+        )
+    _write_reports(args.study, results, meta, docs)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

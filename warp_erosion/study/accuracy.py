@@ -1,0 +1,370 @@
+"""The accuracy study: dam break, hydrostatic column and surface sampling, each run timed."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..simulation import Simulation, SimulationBlowUp
+from .metrics import compare_front, expected_tv_distance, load_martin_moyce, pareto_front, surge_front
+from .scenes import _dt_mode, _simulation, _sync, _warm_up, dam_break_scene, hydrostatic_scene
+
+RELAX_TIME_CONSTANT = 0.02
+"""τ [s] of the kinetic damping v ← v exp(-Δt/τ) during a hydrostatic column's relaxation."""
+HYDROSTATIC_SNAPSHOT_INTERVAL = 0.02
+"""[s] between the snapshots, over the second half of the free run, that the measures average."""
+
+
+def run_dam_break(
+    spacing: float | None = None,
+    cfl: float | None = None,
+    eos: str = "tait",
+    *,
+    device: str = "cpu",
+    t_end: float = 3.4,
+    reference: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> dict:
+    """One dam-break run up to dimensionless time ``t_end``, its front errors and wall time.
+
+    Wall time covers the stepping and the per-frame front read-back, not the scene set-up or the
+    kernel compile. A blow-up ends the run; its row carries the message and NaN errors.
+    """
+    reference = load_martin_moyce() if reference is None else reference
+    scene = dam_break_scene(spacing, cfl, eos)
+    sim = _simulation(scene, device)
+    cfg = sim.config
+    block = cfg.fluid.block[0]
+    a = block.upper[0] - block.lower[0]
+    g = float(np.linalg.norm(cfg.simulation.gravity))
+    t_scale = math.sqrt(2.0 * g / a)
+    s = cfg.fluid.spacing
+    floor, back = cfg.domain.lower[1], cfg.domain.lower[0]
+    z_limit = (cfg.domain.upper[0] - back - 2.0 * s) / a
+    frames = math.ceil(t_end / t_scale * cfg.simulation.fps - 1e-9)
+    x0 = sim.positions()
+    t_sim, z_front, z_max = [0.0], [surge_front(x0, s, floor, back) / a], [float(x0[:, 0].max() - back) / a]
+    dts, status = [sim.dt], "ok"
+    _sync(device)
+    start = time.perf_counter()
+    try:
+        for _ in range(frames):
+            sim.advance_frame()
+            x = sim.positions()
+            t_sim.append(sim.time * t_scale)
+            z_front.append(surge_front(x, s, floor, back) / a)
+            z_max.append(float(x[:, 0].max() - back) / a)
+            dts.append(sim.dt)
+    except SimulationBlowUp as exc:
+        status = f"blew up at step {exc.step}"
+    _sync(device)
+    wall = time.perf_counter() - start
+    t_arr = np.asarray(t_sim)
+    errors = compare_front(t_arr, np.asarray(z_front), reference, z_limit)
+    errors_max = compare_front(t_arr, np.asarray(z_max), reference, z_limit)
+    if status != "ok":
+        errors = {k: (math.nan if k != "points" else v) for k, v in errors.items()}
+        errors_max = {k: (math.nan if k != "points" else v) for k, v in errors_max.items()}
+    return {
+        "case": "dam_break",
+        "eos": eos,
+        "spacing": s,
+        "cfl": cfg.simulation.cfl,
+        "particles": sim.particle_count,
+        "dt": float(np.mean(dts)),
+        "dt_mode": _dt_mode(sim),
+        "dt_limit": sim.dt_limit,
+        "steps": sim.step_count,
+        "wall_s": wall,
+        "error": errors["mae"],
+        "mae": errors["mae"],
+        "rmse": errors["rmse"],
+        "max_error": errors["max"],
+        "bias": errors["bias"],
+        "points": errors["points"],
+        "mae_max_x": errors_max["mae"],
+        "z_limit": z_limit,
+        "status": status,
+        "T": t_arr.tolist(),
+        "Z": z_front,
+    }
+
+
+def _top_layer_height(y: np.ndarray, count: int, spacing: float) -> float:
+    """Free-surface height: mean y of the ``count`` highest particles plus half a spacing (the
+    lattice's top layer sits half a spacing below the block's top)."""
+    return float(np.mean(np.sort(y)[-count:]) + 0.5 * spacing)
+
+
+def run_hydrostatic(
+    spacing: float,
+    cfl: float = 0.4,
+    eos: str = "tait",
+    *,
+    device: str = "cpu",
+    relax_time: float = 0.4,
+    free_time: float = 0.6,
+    height: float = 0.3,
+    sound_speed: float = 25.0,
+) -> dict:
+    """A hydrostatic column: relax, run free, then measure against p = ρ0 g (H - y).
+
+    The lattice starts at rest density everywhere, not in hydrostatic balance: it falls, and its
+    lowest acoustic mode (period 4H/c) is damped only by the artificial viscosity, over ~10 s.
+    So the run first relaxes the column for ``relax_time`` with kinetic damping
+    v ← v exp(-Δt/τ), τ = :data:`RELAX_TIME_CONSTANT` (dynamic relaxation), then runs
+    ``free_time`` undamped: an equilibrium of the scheme stays put. The measures are taken
+    every :data:`HYDROSTATIC_SNAPSHOT_INTERVAL` over the second half of the free run, since the
+    column keeps ringing at a few cm/s and one snapshot is noisy.
+
+    Measured over interior particles (y < H - h, clear of the free surface, whose kernel is
+    truncated): ``error`` = L2 relative error ||p - p_ref|| / ||p_ref|| of the particle
+    pressures with H the settled surface height (mean over snapshots); ``profile_error`` the
+    same for layer means (one spacing thick); ``density_error`` max |ρ/ρ0 - 1| (max over
+    snapshots); ``height_drift`` (H - H0)/H0 at the end, the volume drift (the box fixes the
+    cross-section); ``v_max`` the largest speed seen in the snapshots.
+    """
+    scene = hydrostatic_scene(spacing, cfl, eos, height=height, sound_speed=sound_speed)
+    sim = _simulation(scene, device)
+    cfg = sim.config
+    x0 = sim.positions()
+    top_count = int(np.count_nonzero(np.isclose(x0[:, 1], x0[:, 1].max())))
+    h0 = _top_layer_height(x0[:, 1], top_count, spacing)
+    relax_frames = round(relax_time * cfg.simulation.fps)
+    free_frames = round(free_time * cfg.simulation.fps)
+    every = max(1, round(HYDROSTATIC_SNAPSHOT_INTERVAL * cfg.simulation.fps))
+    status = "ok"
+    dts, snapshots = [], []
+    _sync(device)
+    start = time.perf_counter()
+    try:
+        for frame in range(relax_frames + free_frames):
+            sim.advance_frame()
+            dts.append(sim.dt)
+            if frame < relax_frames:
+                v = sim.state.velocities.numpy()
+                v *= math.exp(-sim.frame_dt / RELAX_TIME_CONSTANT)
+                sim.state.velocities.assign(v)
+            elif (
+                frame >= relax_frames + free_frames // 2
+                and (relax_frames + free_frames - 1 - frame) % every == 0
+            ):
+                snapshots.append(_hydrostatic_errors(sim, top_count, spacing))
+    except SimulationBlowUp as exc:
+        status = f"blew up at step {exc.step}"
+    _sync(device)
+    wall = time.perf_counter() - start
+    row = {
+        "case": "hydrostatic",
+        "eos": eos,
+        "spacing": spacing,
+        "cfl": cfg.simulation.cfl,
+        "particles": sim.particle_count,
+        "dt": float(np.mean(dts)) if dts else sim.dt,
+        "dt_mode": _dt_mode(sim),
+        "dt_limit": sim.dt_limit,
+        "steps": sim.step_count,
+        "wall_s": wall,
+        "status": status,
+        "snapshots": len(snapshots),
+    }
+    keys = ("error", "profile_error", "pressure_ratio", "density_error", "height_drift", "v_max")
+    if status != "ok" or not snapshots:
+        return row | dict.fromkeys(keys, math.nan)
+    table = {k: np.array([snap[k] for snap in snapshots]) for k in keys}
+    return row | {
+        "error": float(table["error"].mean()),
+        "profile_error": float(table["profile_error"].mean()),
+        "pressure_ratio": float(table["pressure_ratio"].mean()),
+        "density_error": float(table["density_error"].max()),
+        "height_drift": float(table["height_drift"][-1] / h0 - 1.0),
+        "v_max": float(table["v_max"].max()),
+    }
+
+
+def _hydrostatic_errors(sim: Simulation, top_count: int, spacing: float) -> dict[str, float]:
+    """One snapshot's measures of :func:`run_hydrostatic` (``height_drift`` holds the height)."""
+    rho0 = sim.config.fluid.rest_density
+    g = float(np.linalg.norm(sim.config.simulation.gravity))
+    x, p, rho = sim.positions().astype(np.float64), sim.pressure(), sim.density()
+    y = x[:, 1]
+    surface = _top_layer_height(y, top_count, spacing)
+    interior = y < surface - sim.smoothing_length
+    p_ref = rho0 * g * (surface - y)
+    pi, ri = p[interior], p_ref[interior]
+    layer = np.floor(y[interior] / spacing).astype(int)
+    means = np.array([[pi[layer == k].mean(), ri[layer == k].mean()] for k in np.unique(layer)])
+    return {
+        "error": float(np.linalg.norm(pi - ri) / np.linalg.norm(ri)),
+        "profile_error": float(np.linalg.norm(means[:, 0] - means[:, 1]) / np.linalg.norm(means[:, 1])),
+        "pressure_ratio": float(pi.sum() / ri.sum()),
+        "density_error": float(np.max(np.abs(rho[interior] / rho0 - 1.0))),
+        "height_drift": surface,
+        "v_max": float(np.linalg.norm(sim.velocities(), axis=1).max()),
+    }
+
+
+def run_sampling(
+    count: int, method: str = "random", *, device: str = "cpu", repeats: int = 3, mesh_name: str = "bunny"
+) -> dict:
+    """Surface samples of the bunny: total-variation distance between per-triangle sample
+    fractions and area fractions, its expectation for independent area-weighted draws, and the
+    median wall time of :func:`~warp_erosion.sampling.sample_surface` (prebuilt sampler, NumPy out)."""
+    from ..mesh import load_mesh
+    from ..sampling import SurfaceSampler, sample_surface
+
+    mesh = load_mesh(mesh_name)
+    sampler = SurfaceSampler(mesh, device)
+    p = mesh.face_areas / mesh.face_areas.sum()
+    sample_surface(sampler, min(count, 1000), seed=0, method=method, device=device)  # warm-up
+    times, tvs = [], []
+    for seed in range(1, repeats + 1):
+        _sync(device)
+        start = time.perf_counter()
+        samples = sample_surface(sampler, count, seed=seed, method=method, device=device)
+        _sync(device)
+        times.append(time.perf_counter() - start)
+        counts = np.bincount(samples.triangles, minlength=mesh.face_count) / count
+        tvs.append(0.5 * float(np.abs(counts - p).sum()))
+    expected = expected_tv_distance(p, count)
+    tv = float(np.mean(tvs))
+    return {
+        "case": "sampling",
+        "method": method,
+        "count": count,
+        "triangles": mesh.face_count,
+        "wall_s": float(np.median(times)),
+        "error": tv,
+        "expected": expected,
+        "ratio": tv / expected,
+    }
+
+
+@dataclass(frozen=True)
+class AccuracyPlan:
+    """Which settings :func:`accuracy_study` runs."""
+
+    eos: tuple[str, ...] = ("tait", "ideal_gas")
+    dam_spacings: tuple[float, ...] = (0.02, 0.2 / 15, 0.01)
+    dam_cfls: tuple[float, ...] = (0.25, 0.5, 1.0)
+    dam_extra: tuple[tuple[float, float], ...] = ((0.01, 0.4), (0.2 / 30, 0.5), (0.2 / 30, 1.0))
+    """(spacing, cfl) runs beyond the grid: scenes/dam_break.toml as it is (0.01 m, cfl 0.4),
+    and the finest spacing without its costliest cfl."""
+    dam_t_end: float = 3.4
+    hydro_spacings: tuple[float, ...] = (0.02, 0.2 / 15, 0.01)
+    hydro_cfls: tuple[float, ...] = (0.25, 0.5, 1.0)
+    hydro_relax: float = 0.4
+    hydro_free: float = 0.6
+    sample_counts: tuple[int, ...] = (10**3, 10**4, 10**5, 10**6, 10**7)
+    blue_noise_counts: tuple[int, ...] = (10**3, 10**4, 10**5)
+
+    @staticmethod
+    def quick() -> AccuracyPlan:
+        return AccuracyPlan(
+            dam_spacings=(0.02, 0.2 / 15),
+            dam_cfls=(0.5, 1.0),
+            dam_extra=(),
+            dam_t_end=2.5,
+            hydro_spacings=(0.02,),
+            hydro_cfls=(0.5, 1.0),
+            hydro_relax=0.2,
+            hydro_free=0.3,
+            sample_counts=(10**3, 10**4, 10**5),
+            blue_noise_counts=(10**3, 10**4),
+        )
+
+
+def accuracy_study(
+    device: str = "cpu", plan: AccuracyPlan | None = None, progress: Callable[[str], None] = print
+) -> dict[str, list[dict]]:
+    """Run every setting of ``plan`` on ``device``; rows per case, each with a ``pareto`` flag."""
+    plan = AccuracyPlan() if plan is None else plan
+    reference = load_martin_moyce()
+    _warm_up(device, plan.eos)
+    results: dict[str, list[dict]] = {"dam_break": [], "hydrostatic": [], "sampling": []}
+    dam_runs = [(s, c) for s in plan.dam_spacings for c in plan.dam_cfls] + list(plan.dam_extra)
+    for eos in plan.eos:
+        for spacing, cfl in dam_runs:
+            row = run_dam_break(spacing, cfl, eos, device=device, t_end=plan.dam_t_end, reference=reference)
+            results["dam_break"].append(row)
+            progress(
+                f"dam_break   {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g} {row['wall_s']:7.2f} s  "
+                f"MAE {row['mae']:.3f}  {row['status']}"
+            )
+    for eos in plan.eos:
+        for spacing in plan.hydro_spacings:
+            for cfl in plan.hydro_cfls:
+                row = run_hydrostatic(
+                    spacing, cfl, eos, device=device, relax_time=plan.hydro_relax, free_time=plan.hydro_free
+                )
+                results["hydrostatic"].append(row)
+                progress(
+                    f"hydrostatic {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g} {row['wall_s']:7.2f} s  "
+                    f"p L2 {row['error']:.3f}  max|ρ/ρ0-1| {row['density_error']:.4f}  {row['status']}"
+                )
+    for method, counts in (("random", plan.sample_counts), ("blue_noise", plan.blue_noise_counts)):
+        for count in counts:
+            row = run_sampling(count, method, device=device)
+            results["sampling"].append(row)
+            progress(
+                f"sampling    {method:10s} N {count:<9d} {row['wall_s'] * 1e3:9.2f} ms  TV {row['error']:.4f}"
+            )
+    add_pareto_flags(results)
+    return results
+
+
+def add_self_convergence(rows: list[dict]) -> None:
+    """Add ``self_error`` to dam-break rows: the mean |Z - Z_ref| over the frames, against the
+    run of the same EOS with the finest spacing (then the smallest cfl), flagged ``reference``.
+
+    The error against the experiment does not fall with resolution here (the inviscid surge
+    runs ahead of Martin & Moyce's, more so as numerical dissipation shrinks), so this is the
+    measure of the numerical error that a finer spacing or a smaller step buys down.
+    """
+    for eos in {r["eos"] for r in rows}:
+        runs = [r for r in rows if r["eos"] == eos and r["status"] == "ok"]
+        if not runs:
+            continue
+        ref = min(runs, key=lambda r: (r["spacing"], r["cfl"]))
+        t_ref, z_ref = np.asarray(ref["T"]), np.asarray(ref["Z"])
+        for r in runs:
+            t, z = np.asarray(r["T"]), np.asarray(r["Z"])
+            keep = (t_ref <= t[-1]) & (z_ref < _z_limit(ref)) & (t_ref > 0.0)
+            z_at = np.interp(t_ref[keep], t, z)
+            ok = np.isfinite(z_at) & (z_at < _z_limit(r))
+            diff = np.abs(z_at[ok] - z_ref[keep][ok])
+            r["self_error"] = float(diff.mean()) if len(diff) else math.nan
+            r["reference"] = r is ref
+    for r in rows:
+        r.setdefault("self_error", math.nan)
+        r.setdefault("reference", False)
+
+
+def _z_limit(row: dict) -> float:
+    """Z at which a dam-break row's front comes within 2 spacings of the far wall."""
+    if "z_limit" in row:
+        return row["z_limit"]
+    scene = dam_break_scene(row["spacing"])
+    block = scene["fluid"]["block"][0]
+    a = block["upper"][0] - block["lower"][0]
+    return (scene["domain"]["upper"][0] - scene["domain"]["lower"][0] - 2.0 * row["spacing"]) / a
+
+
+def add_pareto_flags(results: dict[str, list[dict]]) -> None:
+    """Flag each row ``pareto`` (on the front of wall time and ``error`` of its case); dam-break
+    rows also get ``pareto_self`` on the front of wall time and ``self_error``, reference
+    runs left out (their self error is 0 by construction)."""
+    add_self_convergence(results["dam_break"])
+    for rows in results.values():
+        mask = pareto_front([r["wall_s"] for r in rows], [r["error"] for r in rows])
+        for row, optimal in zip(rows, mask, strict=True):
+            row["pareto"] = bool(optimal)
+    dam = results["dam_break"]
+    mask = pareto_front(
+        [r["wall_s"] for r in dam], [math.nan if r["reference"] else r["self_error"] for r in dam]
+    )
+    for row, optimal in zip(dam, mask, strict=True):
+        row["pareto_self"] = bool(optimal)
