@@ -23,7 +23,7 @@ FRONT_LAYER_SPACINGS = 2.0
 def find_reference_data(name: str = "martin_moyce_1952.csv") -> Path | None:
     """The reference data file ``name``: in ``$WARP_EROSION_DATA``, ``<repo>/../shared/data``,
     ``<repo>/shared/data`` or ``./shared/data``, whichever holds it first; None if none does."""
-    repo = Path(__file__).resolve().parent.parent
+    repo = Path(__file__).resolve().parents[2]  # warp_erosion/study/metrics.py → the repository
     candidates = [
         *([Path(os.environ["WARP_EROSION_DATA"])] if os.environ.get("WARP_EROSION_DATA") else []),
         repo.parent / "shared" / "data",
