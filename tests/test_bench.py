@@ -67,3 +67,26 @@ def test_markdown_replaces_only_the_same_devices_section(tmp_path):
     assert "| second cpu table |" in text and "| first cpu table |" not in text
     assert text.count("<!-- bench-section: ") == 2 and text.count("<!-- /bench-section -->") == 2
     assert text.index("NVIDIA H100") < text.index("second cpu table")  # earlier sections keep their place
+
+
+def test_scaled_example_has_the_quoted_size():
+    # The large peer case: example_sph at h = 0.3 re-laid at spacing h/2 is 1.19 M particles,
+    # inside the halved block, with its mass and dt following h (checked on the CPU, not run).
+    import numpy as np
+    import pytest
+    import warp as wp
+
+    from warp_erosion import bench
+
+    try:
+        _, _, scaled = bench._example_classes()
+    except ImportError:
+        pytest.skip("warp.examples.core.example_sph is not importable")
+    with wp.ScopedDevice("cpu"), bench._scoped_timers_off():
+        example = scaled(stage_path=None)
+    assert example.smoothing_length == bench.PEER_SCALED_H
+    assert example.n == int(80.0 * 20.0 * 20.0 / bench.PEER_SCALED_H**3)
+    assert 1.1e6 < example.n < 1.3e6
+    assert example.particle_mass == pytest.approx(0.01 * bench.PEER_SCALED_H**3)
+    x = example.x.numpy()
+    assert np.all(x.max(axis=0) <= np.array([10.0, 40.0, 10.0]) + 0.5 * bench.PEER_SCALED_H)

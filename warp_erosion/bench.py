@@ -86,6 +86,8 @@ __all__ = [
 
 GROUPS = ("solver", "passes", "peer", "paper", "sampling", "render", "usd")
 LARGEST_CAP = 20_000_000
+PEER_SCALED_H = 0.3
+"""h of the large peer case: the example's n = 80·20·20/h³ is then 1.19 M particles."""
 """The doubling search for the largest solver that fits stops below this particle count."""
 
 PAPER_TABLE_1 = (
@@ -130,6 +132,10 @@ PEER_DIFFERENCES = (
     "The h/2 example is a subclass that re-lays the example's 62,499 particles with its own "
     "initialize_particles kernel at spacing h/2 after construction: its constructor computes n and "
     "allocates from h in one go, so no attribute can be set before its arrays are built.",
+    "The scaled h/2 case (CUDA, or --full): the h/2 example with h = 0.3 instead of 0.8, so that its "
+    "n = 80·20·20/h³ is 1.19 M particles (issue 8 quotes it at that size); its constructor assigns "
+    "h = 0.8 itself, so a subclass property keeps 0.3, and n, mass, dt and its grid follow from h "
+    "as the example's own note intends. Ours: the same scene at spacing 0.15, h 0.3.",
 )
 
 # Sizes of the module benchmarks by mode.
@@ -614,7 +620,14 @@ def _example_classes():
                 inputs=[self.x, spacing, 0.5 * self.width, 0.5 * self.height, 0.5 * self.length],
             )
 
-    return example_sph.Example, ExampleHalfSpacing
+    class ExampleHalfSpacingScaled(ExampleHalfSpacing):
+        """The h/2 example with h = :data:`PEER_SCALED_H` instead of its 0.8: the constructor
+        derives n, mass, dt and its grid from h (the example's own note: "change this to adjust
+        number of particles"), so its assignment of 0.8 is ignored here."""
+
+        smoothing_length = property(lambda self: PEER_SCALED_H, lambda self, value: None)
+
+    return example_sph.Example, ExampleHalfSpacing, ExampleHalfSpacingScaled
 
 
 @contextlib.contextmanager
@@ -670,24 +683,31 @@ def _example_runner(example_cls, device: str, substeps: int) -> _Runner:
     )
 
 
-def bench_peer(device: str, substeps: int = 40, repeats: int = 5, warmup: int = 2) -> list[BenchRow]:
+def bench_peer(
+    device: str, substeps: int = 40, repeats: int = 5, warmup: int = 2, scaled: bool = False
+) -> list[BenchRow]:
     """``example_sph`` on its own configuration and ours on the same, at lattice spacing h and h/2;
-    ours twice: on our lattice filling the example's block, and from the example's own positions."""
+    ours twice: on our lattice filling the example's block, and from the example's own positions.
+    With ``scaled`` also the h/2 case at h = :data:`PEER_SCALED_H` (1.19 M particles), the size
+    at which issue 8 quotes the example."""
     wp.init()
     try:
-        example, example_half = _example_classes()
+        example, example_half, example_scaled = _example_classes()
     except ImportError as exc:
         print(f"peer: skipped, warp.examples.core.example_sph is not importable ({exc})")
         return []
     from .simulation import SimulationBlowUp
 
     h = 0.8  # the example's smoothing_length
-    cases = (
-        ("spacing h", example, h, (20.0, 80.0, 20.0)),
-        ("spacing h/2", example_half, 0.5 * h, (10.0, 40.0, 10.0)),
-    )
+    cases = [
+        ("spacing h", example, h, h, (20.0, 80.0, 20.0)),
+        ("spacing h/2", example_half, h, 0.5 * h, (10.0, 40.0, 10.0)),
+    ]
+    if scaled:
+        label = f"spacing h/2, h {PEER_SCALED_H:g}"
+        cases.append((label, example_scaled, PEER_SCALED_H, 0.5 * PEER_SCALED_H, (10.0, 40.0, 10.0)))
     rows = []
-    for label, example_cls, spacing, block in cases:
+    for label, example_cls, h, spacing, block in cases:
         names = [
             f"warp example_sph, {label}",
             f"ours, {label}, our lattice",
@@ -831,7 +851,7 @@ def run_benchmarks(device: str, groups=GROUPS, quick: bool = False, full: bool =
         elif group == "passes":
             rows += bench_passes(device, 10**6 if is_cuda else 10**5, steps)
         elif group == "peer":
-            rows += bench_peer(device, 10 if is_cuda else steps, repeats)
+            rows += bench_peer(device, 10 if is_cuda else steps, repeats, scaled=is_cuda or full)
         elif group == "paper":
             rows += bench_paper(device, steps, repeats)
     rows += bench_modules(device, groups, quick)
