@@ -2,8 +2,9 @@
 
 ``Simulation.step()`` is the paper's Velocity Verlet step (§3) written as a list of passes.
 Only the passes a scene needs are assembled: no surface tension → no surface-tension kernel,
-no walls → no wall kernel, no solids → no boundary-volume kernel and no solid terms compiled
-into the density and force kernels, no erodible object → no erosion kernel.
+no walls → no wall projection or ghost images compiled in, no solids → no boundary-volume kernel
+and no solid terms compiled into the force kernel (the density kernel reads each neighbour's lent
+mass, which is Ψ_b for a solid sample), no erodible object → no erosion kernel.
 :meth:`Simulation.plan` lists every pass with the reason it runs or is left out
 (``python -m warp_erosion.run scene.toml --plan``).
 """
