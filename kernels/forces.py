@@ -20,7 +20,7 @@ import functools
 import warp as wp
 
 from .boundary import near_wall_mask, near_wall_planes, reflect_position, reflect_velocity, wall_mode
-from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, cell_query, query_row
+from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, CellQuery, cell_query, query_row
 from .phase import FLUID, SOLID
 from .smoothing import grad_w_poly6, grad_w_spiky, lap_w_poly6, lap_w_viscosity
 
@@ -143,9 +143,11 @@ def fluid_forces_kernel(
         slots_total = points_in.shape[0]
         count = neighbour_count_in[k]
         listed = count <= neighbours_in.shape[0] / slots_total
-        q = cell_query(grid, x, h)
-        if listed:  # one pass of the row loops, over the list
-            q.upper = wp.vec3i(q.upper[0], q.lower[1], q.lower[2])
+        q = CellQuery()  # listed: rows 0…0, one pass of the row loops, over the list
+        q.lower = wp.vec3i(0)
+        q.upper = wp.vec3i(0)
+        if not listed:
+            q = cell_query(grid, x, h)
         for cz in range(q.lower[2], q.upper[2] + 1):
             for cy in range(q.lower[1], q.upper[1] + 1):
                 slots = wp.vec2i(0, count)

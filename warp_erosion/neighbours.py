@@ -64,7 +64,6 @@ class NeighbourGrid:
         g.first = self.first
         g.order = self.order
         self.grid = g
-        self.count = 0
 
     @classmethod
     def around(cls, points: np.ndarray, cell_size: float, device: wp.DeviceLike = None) -> NeighbourGrid:
@@ -100,7 +99,6 @@ class NeighbourGrid:
         """Finish a build whose first ``count`` cells were assigned since :meth:`begin`."""
         if count > self.capacity:
             raise ValueError(f"{count} points exceed the grid's capacity of {self.capacity}")
-        self.count = int(count)
         if count:
             wp.utils.radix_sort_pairs(self.keys, self.values, count, 0, self._key_bits)
         # The last count stays 0, so first[cells] = n.
@@ -108,11 +106,4 @@ class NeighbourGrid:
 
     def describe(self) -> str:
         nx, ny, nz = self.dims
-        return (
-            f"{nx}×{ny}×{nz} cells of {self.cell_size:g} m, particles sorted by cell each step "
-            "(cells assigned in the position kernel)"
-        )
-
-    @property
-    def nbytes(self) -> int:
-        return self.keys.capacity + self.values.capacity + self.first.capacity + self.cell_counts.capacity
+        return f"{nx}×{ny}×{nz} cells of {self.cell_size:g} m, particles sorted by cell at each build"

@@ -238,7 +238,6 @@ class Simulation:
         self.list_capacity = max(0, int(list_capacity))
         self._neighbour_list = wp.zeros(self.list_capacity * n, dtype=wp.int32, device=self.device)
         self._neighbour_count = wp.zeros(n, dtype=wp.int32, device=self.device)
-        self._order = wp.zeros(n, dtype=wp.int32, device=self.device)
         # The persistent arrays, and a second set that reordering gathers into and copies back.
         self._arrays = _particle_arrays(self.state)
         self._arrays_sorted = _particle_arrays(self.state, copy=True)
@@ -300,7 +299,7 @@ class Simulation:
                 "step",
                 "radix sort + scan",
                 True,
-                self.neighbours.describe(),
+                self.neighbours.describe() + ", every step (cells assigned in the position kernel)",
             ),
             Pass(
                 "gather",
@@ -767,11 +766,11 @@ class Simulation:
         if self.particle_count == 0:
             return
         self.launch_counts["reorder"] += 1
-        wp.copy(self._order, self.neighbours.order)
+        # The grid's order stays untouched until the rebuild below: the gather reads it directly.
         wp.launch(
             k_reorder.gather_particles,
             self.particle_count,
-            [self._order, self._arrays, self._arrays_sorted],
+            [self.neighbours.order, self._arrays, self._arrays_sorted],
             device=self.device,
         )
         wp.launch(
