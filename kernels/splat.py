@@ -26,7 +26,7 @@ recording and sorting every atomic.
 Also here: the splat radius from local spacing (k nearest neighbours in a ``wp.HashGrid``), colour-field
 normals of fluid particles, and the mesh ray cast used as the reference silhouette for hole metrics.
 
-Camera convention for every kernel: ``eye`` and an orthonormal ``right``, ``up``, ``forward`` basis;
+Camera convention for every kernel (a :class:`PinholeView`): ``eye`` and an orthonormal ``right``, ``up``, ``forward`` basis;
 pixel (i, j) (column, row; row 0 at the top) has the view ray
 ``forward + ((i + 0.5 - W/2) right + (H/2 - j - 0.5) up) / focal`` with ``focal`` in pixels. Its
 forward component is 1, so the ray parameter of a hit is its view depth.
@@ -51,14 +51,28 @@ KNN_MAX = wp.constant(16)
 _knn_list = wp.types.vector(length=16, dtype=wp.float32)
 
 
+@wp.struct
+class PinholeView:
+    """A pinhole camera as the kernels see it (``warp_erosion.render.Camera``, in world space)."""
+
+    eye: wp.vec3
+    right: wp.vec3
+    up: wp.vec3
+    forward: wp.vec3
+    focal: float
+    """Focal length [pixels]."""
+    width: int
+    height: int
+    near: float
+    """Nearest depth drawn [m]."""
+
+
 @wp.func
-def pixel_ray(
-    i: int, j: int, right: wp.vec3, up: wp.vec3, forward: wp.vec3, focal: float, width: int, height: int
-) -> wp.vec3:
+def pixel_ray(i: int, j: int, view: PinholeView) -> wp.vec3:
     """View ray through the centre of pixel (i, j), scaled so that its forward component is 1."""
-    sx = (float(i) + 0.5 - 0.5 * float(width)) / focal
-    sy = (0.5 * float(height) - float(j) - 0.5) / focal
-    return forward + sx * right + sy * up
+    sx = (float(i) + 0.5 - 0.5 * float(view.width)) / view.focal
+    sy = (0.5 * float(view.height) - float(j) - 0.5) / view.focal
+    return view.forward + sx * view.right + sy * view.up
 
 
 @wp.func
@@ -84,26 +98,18 @@ def _tangent_slopes(x: float, z: float, radius: float) -> wp.vec2:
 
 
 @wp.func
-def sphere_screen_bounds(
-    eye: wp.vec3,
-    right: wp.vec3,
-    up: wp.vec3,
-    forward: wp.vec3,
-    focal: float,
-    width: int,
-    height: int,
-    near: float,
-    centre: wp.vec3,
-    radius: float,
-) -> wp.vec4i:
+def sphere_screen_bounds(view: PinholeView, centre: wp.vec3, radius: float) -> wp.vec4i:
     """Pixels (i0, i1, j0, j1), inclusive, whose centres lie in the exact perspective outline of the
     sphere that bounds a splat. Empty (i0 > i1) when off screen or closer than ``near``."""
-    rel = centre - eye
-    cz = wp.dot(rel, forward)
-    if cz - radius < near:
+    rel = centre - view.eye
+    cz = wp.dot(rel, view.forward)
+    if cz - radius < view.near:
         return wp.vec4i(1, 0, 1, 0)
-    mx = _tangent_slopes(wp.dot(rel, right), cz, radius)
-    my = _tangent_slopes(wp.dot(rel, up), cz, radius)
+    mx = _tangent_slopes(wp.dot(rel, view.right), cz, radius)
+    my = _tangent_slopes(wp.dot(rel, view.up), cz, radius)
+    width = view.width
+    height = view.height
+    focal = view.focal
     hw = 0.5 * float(width)
     hh = 0.5 * float(height)
     # Clamp in float before converting so a huge splat cannot overflow the int conversion.
@@ -146,14 +152,7 @@ def splat_visibility(
     radii: wp.array(dtype=float),
     facing: wp.array(dtype=wp.uint8),
     # Camera:
-    eye: wp.vec3,
-    right: wp.vec3,
-    up: wp.vec3,
-    forward: wp.vec3,
-    focal: float,
-    width: int,
-    height: int,
-    near: float,
+    view: PinholeView,
     # Settings:
     depth_epsilon: float,
     backface_culling: int,
@@ -165,16 +164,16 @@ def splat_visibility(
     c = positions[s]
     r = radii[s]
     f = int(facing[s])
-    if r <= 0.0 or splat_is_culled(c, normals[s], f, eye, backface_culling):
+    if r <= 0.0 or splat_is_culled(c, normals[s], f, view.eye, backface_culling):
         return
-    n = splat_disc_normal(c, normals[s], f, eye)
-    box = sphere_screen_bounds(eye, right, up, forward, focal, width, height, near, c, r)
+    n = splat_disc_normal(c, normals[s], f, view.eye)
+    box = sphere_screen_bounds(view, c, r)
     offset = depth_epsilon * r
     for j in range(box[2], box[3] + 1):
         for i in range(box[0], box[1] + 1):
-            hit = ray_disc_hit(eye, pixel_ray(i, j, right, up, forward, focal, width, height), c, n, r)
-            if hit[1] <= 1.0 and hit[0] > near:
-                wp.atomic_min(depth_out, j * width + i, hit[0] + offset)
+            hit = ray_disc_hit(view.eye, pixel_ray(i, j, view), c, n, r)
+            if hit[1] <= 1.0 and hit[0] > view.near:
+                wp.atomic_min(depth_out, j * view.width + i, hit[0] + offset)
 
 
 @wp.kernel
@@ -186,14 +185,7 @@ def splat_accumulate(
     facing: wp.array(dtype=wp.uint8),
     colors: wp.array(dtype=wp.vec3),
     # Camera:
-    eye: wp.vec3,
-    right: wp.vec3,
-    up: wp.vec3,
-    forward: wp.vec3,
-    focal: float,
-    width: int,
-    height: int,
-    near: float,
+    view: PinholeView,
     # Settings:
     falloff: float,
     backface_culling: int,
@@ -207,21 +199,21 @@ def splat_accumulate(
     c = positions[s]
     r = radii[s]
     f = int(facing[s])
-    if r <= 0.0 or splat_is_culled(c, normals[s], f, eye, backface_culling):
+    if r <= 0.0 or splat_is_culled(c, normals[s], f, view.eye, backface_culling):
         return
-    n = splat_disc_normal(c, normals[s], f, eye)
+    n = splat_disc_normal(c, normals[s], f, view.eye)
     color = colors[s]
-    box = sphere_screen_bounds(eye, right, up, forward, focal, width, height, near, c, r)
+    box = sphere_screen_bounds(view, c, r)
     for j in range(box[2], box[3] + 1):
         for i in range(box[0], box[1] + 1):
-            ray = pixel_ray(i, j, right, up, forward, focal, width, height)
-            hit = ray_disc_hit(eye, ray, c, n, r)
-            p = j * width + i
-            if hit[1] <= 1.0 and hit[0] > near and hit[0] <= depth_in[p]:
+            ray = pixel_ray(i, j, view)
+            hit = ray_disc_hit(view.eye, ray, c, n, r)
+            p = j * view.width + i
+            if hit[1] <= 1.0 and hit[0] > view.near and hit[0] <= depth_in[p]:
                 shading_normal = n
                 if f != 0:
                     # Sphere impostor: the in-disc offset (length ρ) plus the height above the disc.
-                    offset = (eye + hit[0] * ray - c) / r
+                    offset = (view.eye + hit[0] * ray - c) / r
                     shading_normal = offset + wp.sqrt(wp.max(1.0 - hit[1], 0.0)) * n
                 w = ACCUM_SCALE * wp.exp(-falloff * hit[1])
                 wc = w * color
@@ -264,12 +256,7 @@ def splat_shade(
     # Frame in:
     accum_in: wp.array2d(dtype=wp.int32),
     # Camera:
-    right: wp.vec3,
-    up: wp.vec3,
-    forward: wp.vec3,
-    focal: float,
-    width: int,
-    height: int,
+    view: PinholeView,
     # Lights and material:
     light_directions: wp.array(dtype=wp.vec3),
     light_radiance: wp.array(dtype=wp.vec3),
@@ -283,7 +270,7 @@ def splat_shade(
 ):
     """Pass 3: normalise the blended attributes and shade each pixel (deferred Phong)."""
     j, i = wp.tid()
-    p = j * width + i
+    p = j * view.width + i
     sum_w = accum_in[p, 6]
     if sum_w <= 0:
         image_out[j, i] = background
@@ -292,7 +279,7 @@ def splat_shade(
     inv_w = 1.0 / float(sum_w)
     albedo = wp.vec3(float(accum_in[p, 0]), float(accum_in[p, 1]), float(accum_in[p, 2])) * inv_w
     normal_sum = wp.vec3(float(accum_in[p, 3]), float(accum_in[p, 4]), float(accum_in[p, 5]))
-    to_eye = -wp.normalize(pixel_ray(i, j, right, up, forward, focal, width, height))
+    to_eye = -wp.normalize(pixel_ray(i, j, view))
     normal = to_eye
     if wp.length_sq(normal_sum) > 0.0:
         normal = wp.normalize(normal_sum)
@@ -308,22 +295,16 @@ def raycast_mesh_depth(
     # Mesh:
     mesh: wp.uint64,
     # Camera:
-    eye: wp.vec3,
-    right: wp.vec3,
-    up: wp.vec3,
-    forward: wp.vec3,
-    focal: float,
-    width: int,
-    height: int,
+    view: PinholeView,
     # Frame out:
     hit_out: wp.array2d(dtype=wp.int32),
     depth_out: wp.array2d(dtype=float),
 ):
     """Reference silhouette and view depth of a triangle mesh through the same pixel rays."""
     j, i = wp.tid()
-    ray = pixel_ray(i, j, right, up, forward, focal, width, height)
+    ray = pixel_ray(i, j, view)
     length = wp.length(ray)
-    query = wp.mesh_query_ray(mesh, eye, ray / length, 1.0e30)
+    query = wp.mesh_query_ray(mesh, view.eye, ray / length, 1.0e30)
     if query.result:
         hit_out[j, i] = 1
         depth_out[j, i] = query.t / length

@@ -332,9 +332,7 @@ class SplatRenderer:
         light_dirs = wp.array(dirs.astype(np.float32), dtype=wp.vec3, device=dev)
         light_rad = wp.array(radiance.astype(np.float32), dtype=wp.vec3, device=dev)
 
-        right, up, forward = (wp.vec3(*v.astype(np.float32)) for v in camera.basis())
-        eye = wp.vec3(*np.asarray(camera.eye, dtype=np.float32))
-        view = [eye, right, up, forward, float(camera.focal_px), width, height, float(camera.near)]
+        view = _pinhole_view(camera)
         culling = int(bool(settings.backface_culling))
 
         self.depth.fill_(float("inf"))
@@ -342,14 +340,14 @@ class SplatRenderer:
         wp.launch(
             _splat.splat_visibility,
             dim=count,
-            inputs=[pos, nrm, rad, fac, *view, float(settings.depth_epsilon), culling],
+            inputs=[pos, nrm, rad, fac, view, float(settings.depth_epsilon), culling],
             outputs=[self.depth],
             device=dev,
         )
         wp.launch(
             _splat.splat_accumulate,
             dim=count,
-            inputs=[pos, nrm, rad, fac, col, *view, float(settings.falloff), culling, self.depth],
+            inputs=[pos, nrm, rad, fac, col, view, float(settings.falloff), culling, self.depth],
             outputs=[self.accum],
             device=dev,
         )
@@ -358,7 +356,7 @@ class SplatRenderer:
             dim=(height, width),
             inputs=[
                 self.accum,
-                *view[1:7],
+                view,
                 light_dirs,
                 light_rad,
                 float(settings.ambient),
@@ -431,6 +429,17 @@ def render_splats(
 # --------------------------------------------------------------------------------------------------
 # Splat attributes from the point cloud
 # --------------------------------------------------------------------------------------------------
+
+
+def _pinhole_view(camera: Camera) -> _splat.PinholeView:
+    """``camera`` as the splat kernels take it (float32, world space)."""
+    view = _splat.PinholeView()
+    view.right, view.up, view.forward = (wp.vec3(*v.astype(np.float32)) for v in camera.basis())
+    view.eye = wp.vec3(*np.asarray(camera.eye, dtype=np.float32))
+    view.focal = float(camera.focal_px)
+    view.width, view.height = int(camera.width), int(camera.height)
+    view.near = float(camera.near)
+    return view
 
 
 def _hash_grid(points: wp.array, cell: float, device: wp.Device) -> wp.HashGrid:
@@ -635,20 +644,10 @@ def raycast_mesh(
     )
     hit = wp.zeros((camera.height, camera.width), dtype=wp.int32, device=dev)
     depth = wp.zeros((camera.height, camera.width), dtype=wp.float32, device=dev)
-    right, up, forward = (wp.vec3(*v.astype(np.float32)) for v in camera.basis())
     wp.launch(
         _splat.raycast_mesh_depth,
         dim=(camera.height, camera.width),
-        inputs=[
-            mesh.id,
-            wp.vec3(*np.asarray(camera.eye, np.float32)),
-            right,
-            up,
-            forward,
-            float(camera.focal_px),
-            camera.width,
-            camera.height,
-        ],
+        inputs=[mesh.id, _pinhole_view(camera)],
         outputs=[hit, depth],
         device=dev,
     )
