@@ -270,21 +270,7 @@ def _remove_fluid_in_solids(
     keep &= flag.numpy() == 0
     if not keep.all():
         log.info("removed %d fluid particles that overlapped solids", int((~keep).sum()))
-    return ParticleSet(
-        *(
-            getattr(fluid, k)[keep]
-            for k in (
-                "positions",
-                "velocities",
-                "mass",
-                "phase",
-                "normals",
-                "object_id",
-                "critical_stress",
-                "depth",
-            )
-        )
-    )
+    return fluid.select(keep)
 
 
 def solid_particles(

@@ -7,7 +7,7 @@ counts per phase change; every later stage (USD, rendering) selects by phase.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import warp as wp
@@ -70,21 +70,15 @@ class ParticleSet:
         parts = [p for p in parts if len(p)]
         if not parts:
             return ParticleSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
-        return ParticleSet(
-            *(
-                np.concatenate([getattr(p, k) for p in parts])
-                for k in (
-                    "positions",
-                    "velocities",
-                    "mass",
-                    "phase",
-                    "normals",
-                    "object_id",
-                    "critical_stress",
-                    "depth",
-                )
-            )
-        )
+        return ParticleSet(*(np.concatenate([getattr(p, k) for p in parts]) for k in _PARTICLE_FIELDS))
+
+    def select(self, mask: np.ndarray) -> ParticleSet:
+        """The particles where ``mask`` (bool, shape (N,)) is true, every attribute kept."""
+        return ParticleSet(*(getattr(self, k)[mask] for k in _PARTICLE_FIELDS))
+
+
+_PARTICLE_FIELDS = tuple(f.name for f in fields(ParticleSet))
+"""ParticleSet's attributes, in its constructor's order."""
 
 
 class ParticleState:
