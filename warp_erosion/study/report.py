@@ -52,6 +52,23 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join([line(header), "|" + "|".join("---" for _ in header) + "|", *map(line, rows)])
 
 
+_RUN_HEADER = ["EOS", "spacing [m]", "particles", "cfl", "dt [s]", "steps", "wall [s]"]
+"""The leading columns of the dam-break and hydrostatic tables: the run's setting and cost."""
+
+
+def _run_cells(r: dict) -> list[str]:
+    """The cells under :data:`_RUN_HEADER` for one run."""
+    return [
+        r["eos"],
+        f"{r['spacing']:.3g}",
+        str(r["particles"]),
+        f"{r['cfl']:g}",
+        _fmt(r["dt"]),
+        str(r["steps"]),
+        _fmt(r["wall_s"], ".2f"),
+    ]
+
+
 def _setting(row: dict) -> str:
     if row["case"] == "sampling":
         return f"{row['method']}, N = {row['count']:.0e}"
@@ -91,13 +108,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
         "",
         _table(
             [
-                "EOS",
-                "spacing [m]",
-                "particles",
-                "cfl",
-                "dt [s]",
-                "steps",
-                "wall [s]",
+                *_RUN_HEADER,
                 "MAE Z",
                 "RMSE Z",
                 "max |ΔZ|",
@@ -110,13 +121,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
             ],
             [
                 [
-                    r["eos"],
-                    f"{r['spacing']:.3g}",
-                    str(r["particles"]),
-                    f"{r['cfl']:g}",
-                    _fmt(r["dt"]),
-                    str(r["steps"]),
-                    _fmt(r["wall_s"], ".2f"),
+                    *_run_cells(r),
                     _fmt(r["mae"]) if r["status"] == "ok" else r["status"],
                     _fmt(r["rmse"]),
                     _fmt(r["max_error"]),
@@ -146,13 +151,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
         "",
         _table(
             [
-                "EOS",
-                "spacing [m]",
-                "particles",
-                "cfl",
-                "dt [s]",
-                "steps",
-                "wall [s]",
+                *_RUN_HEADER,
                 "p L2 (particles)",
                 "p L2 (layer means)",
                 "p / p_ref",
@@ -163,13 +162,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
             ],
             [
                 [
-                    r["eos"],
-                    f"{r['spacing']:.3g}",
-                    str(r["particles"]),
-                    f"{r['cfl']:g}",
-                    _fmt(r["dt"]),
-                    str(r["steps"]),
-                    _fmt(r["wall_s"], ".2f"),
+                    *_run_cells(r),
                     _fmt(r["error"]) if r["status"] == "ok" else r["status"],
                     _fmt(r["profile_error"]),
                     _fmt(r.get("pressure_ratio"), ".3f"),
