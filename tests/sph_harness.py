@@ -49,6 +49,7 @@ class Particles:
         # Neighbour lists from the density kernel to the force kernel (slot order).
         self.lists = wp.zeros(list_capacity * n, dtype=wp.int32, device=device)
         self.list_counts = wp.full(n, list_capacity + 1, dtype=wp.int32, device=device)  # none yet
+        self.terms = wp.zeros(n, dtype=wp.vec2, device=device)  # (p/ρ², ρ) in slot order
         self.lower = wp.vec3(0.0)
         self.upper = wp.vec3(1.0)
 
@@ -139,8 +140,6 @@ class Particles:
         = velocity: dt = 0)."""
         self.points = wp.zeros(self.n, dtype=wp.vec4, device=self.device)
         self.motion = wp.zeros(self.n, dtype=wp.vec4, device=self.device)
-        if not hasattr(self, "terms"):
-            self.terms = wp.zeros(self.n, dtype=wp.vec2, device=self.device)
         zero = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         wp.launch(
             k_density.gather_sorted_particles,
@@ -155,10 +154,7 @@ class Particles:
         slot order the force kernel reads. With ``lists`` a density launch (its values thrown
         away) lists the neighbours for the force kernel; without, the force kernel searches."""
         if lists:
-            terms = self.terms if hasattr(self, "terms") else None
-            self.density_pressure()
-            if terms is not None:
-                self.terms = terms
+            self.density_pressure()  # its density, pressure and terms are replaced below
         rho = np.asarray(rho, np.float32)
         p = np.asarray(p, np.float32)
         self.rho = wp.array(rho, dtype=float, device=self.device)
