@@ -8,28 +8,48 @@ from .phase import FLUID
 wp.set_module_options({"enable_backward": False})
 
 
+CHECK_BLOCK = 256
+"""Threads per block of :func:`check_fluid_state` on CUDA: each block reduces its particles'
+maxima in shared memory and adds one atomic per quantity. One atomic per particle on a single
+address serialised: 51 µs at 62,500 particles and 118 µs at 10⁶ on an H100."""
+
+
 @wp.kernel
 def check_fluid_state(
+    count: int,
     # State in:
     phase_in: wp.array(dtype=wp.int32),
     positions_in: wp.array(dtype=wp.vec3),
     velocities_in: wp.array(dtype=wp.vec3),
     accelerations_in: wp.array(dtype=wp.vec3),
     density_in: wp.array(dtype=float),
-    # Out: [0] max speed, [1] max |acceleration| of the finite particles.
+    # Out: [0] max speed, [1] max |acceleration| of the finite particles (atomic maxima).
     extremes_out: wp.array(dtype=float),
-    # Out: [0] number of particles with a non-finite value.
+    # Out: [0] number of particles with a non-finite value (added to).
     non_finite_out: wp.array(dtype=wp.int32),
 ):
-    i = wp.tid()
-    if phase_in[i] != FLUID:
-        return
-    speed = wp.length(velocities_in[i])
-    accel = wp.length(accelerations_in[i])
-    size = wp.length(positions_in[i])
-    rho = density_in[i]
-    if wp.isfinite(speed) and wp.isfinite(size) and wp.isfinite(rho) and wp.isfinite(accel):
-        wp.atomic_max(extremes_out, 0, speed)
-        wp.atomic_max(extremes_out, 1, accel)
-    else:
-        wp.atomic_add(non_finite_out, 0, 1)
+    """Launched tiled, over ``count`` particles in blocks (every thread of a block reaches the
+    reductions, those past the end with zeros)."""
+    block, lane = wp.tid()
+    i = block * wp.block_dim() + lane
+    speed = float(0.0)
+    accel = float(0.0)
+    bad = int(0)
+    if i < count:
+        if phase_in[i] == FLUID:
+            v = wp.length(velocities_in[i])
+            a = wp.length(accelerations_in[i])
+            size = wp.length(positions_in[i])
+            if wp.isfinite(v) and wp.isfinite(size) and wp.isfinite(density_in[i]) and wp.isfinite(a):
+                speed = v
+                accel = a
+            else:
+                bad = 1
+    top_speed = wp.tile_max(wp.tile(speed))
+    top_accel = wp.tile_max(wp.tile(accel))
+    bad_count = wp.tile_sum(wp.tile(bad))
+    if lane == 0:
+        wp.atomic_max(extremes_out, 0, top_speed[0])
+        wp.atomic_max(extremes_out, 1, top_accel[0])
+        if bad_count[0] > 0:
+            wp.atomic_add(non_finite_out, 0, bad_count[0])

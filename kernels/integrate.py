@@ -48,9 +48,9 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
         # State in/out:
         positions: wp.array(dtype=wp.vec3),
         velocities: wp.array(dtype=wp.vec3),
-        # Out: the neighbour grid's keys, values and (added to) cell counts.
+        # Out: the neighbour grid's keys, arrival ranks and (added to) cell counts.
         cell_keys_out: wp.array(dtype=wp.int32),
-        cell_values_out: wp.array(dtype=wp.int32),
+        cell_ranks_out: wp.array(dtype=wp.int32),
         cell_counts: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
@@ -77,7 +77,7 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
                                 v[a] = -restitution * v[a]
                 velocities[i] = v
             positions[i] = x
-        assign_cell(grid, i, x, cell_keys_out, cell_values_out, cell_counts)
+        assign_cell(grid, i, x, cell_keys_out, cell_ranks_out, cell_counts)
 
     return integrate_positions
 

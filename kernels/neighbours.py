@@ -3,9 +3,9 @@
 The grid is a dense block of cubic cells over a box (the domain). A particle's cell is found by
 clamping its coordinates into the box, so a particle outside it shares a border cell: the query
 stays exact, only slower where many particles have left. Each step the particles are sorted by
-the linear cell index ``cx + nx (cy + ny cz)`` (a stable radix sort, so the result is
-deterministic), and ``first[c]`` holds the first sorted slot of cell ``c`` (``first[cells]`` =
-the particle count). The cells of one x-row are then one run of slots, so a query visits a few
+the linear cell index ``cx + nx (cy + ny cz)``, particles of one cell in index order (so the
+result is deterministic), and ``first[c]`` holds the first sorted slot of cell ``c``
+(``first[cells]`` = the particle count). The cells of one x-row are then one run of slots, so a query visits a few
 rows of contiguous memory instead of 27 separate cells, and trims each row to the chord of the
 query sphere through it (../shared/design/PHYSICS.md §8: the distance test stays ours).
 
@@ -144,28 +144,63 @@ def assign_cell(
     i: int,
     x: wp.vec3,
     keys_out: wp.array(dtype=wp.int32),
-    values_out: wp.array(dtype=wp.int32),
+    ranks_out: wp.array(dtype=wp.int32),
     cell_counts: wp.array(dtype=wp.int32),
 ):
-    """Enter particle i at ``x`` for the sort: its cell as key, i as value, one more in its cell."""
+    """Enter particle i at ``x`` for the sort: its cell as key, one more in that cell, and the
+    count before it as the particle's rank among the cell's arrivals (in no particular order)."""
     c = cell_index(grid, x)
     keys_out[i] = c
-    values_out[i] = i
-    wp.atomic_add(cell_counts, c, 1)
+    ranks_out[i] = wp.atomic_add(cell_counts, c, 1)
 
 
 @wp.kernel
 def assign_cells(
     grid: CellGrid,
     positions_in: wp.array(dtype=wp.vec3),
-    # Out: the sort's keys and values (the first n entries of arrays of 2n).
+    # Out: each particle's cell and its arrival rank in the cell.
     keys_out: wp.array(dtype=wp.int32),
-    values_out: wp.array(dtype=wp.int32),
+    ranks_out: wp.array(dtype=wp.int32),
     # In/out: particles per cell (zeroed before), whose exclusive prefix sum is `first`.
     cell_counts: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
-    assign_cell(grid, i, positions_in[i], keys_out, values_out, cell_counts)
+    assign_cell(grid, i, positions_in[i], keys_out, ranks_out, cell_counts)
+
+
+@wp.kernel
+def scatter_to_cells(
+    first: wp.array(dtype=wp.int32),
+    keys_in: wp.array(dtype=wp.int32),
+    ranks_in: wp.array(dtype=wp.int32),
+    # Out: the particles grouped by cell, in arrival order within a cell.
+    arrivals_out: wp.array(dtype=wp.int32),
+):
+    """Counting sort, first half: each particle to its cell's run of slots."""
+    i = wp.tid()
+    arrivals_out[first[keys_in[i]] + ranks_in[i]] = i
+
+
+@wp.kernel
+def order_within_cells(
+    first: wp.array(dtype=wp.int32),
+    keys_in: wp.array(dtype=wp.int32),
+    arrivals_in: wp.array(dtype=wp.int32),
+    # Out: the particles grouped by cell, in index order within a cell.
+    order_out: wp.array(dtype=wp.int32),
+):
+    """Counting sort, second half: atomics hand out arrival ranks in whatever order threads run,
+    so each particle takes the slot of its rank by index among its cell's particles instead (a
+    pass over its own cell: a few particles, not a sort). The order is then that of a stable
+    sort by cell, on every device and every run."""
+    i = arrivals_in[wp.tid()]
+    c = keys_in[i]
+    start = first[c]
+    rank = int(0)
+    for k in range(start, first[c + 1]):
+        if arrivals_in[k] < i:
+            rank += 1
+    order_out[start + rank] = i
 
 
 # --------------------------------------------------------------------------------------------------

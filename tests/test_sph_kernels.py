@@ -87,6 +87,7 @@ def test_grid_sorts_points_into_cells(device):
 
     rng = np.random.default_rng(6)
     x = rng.uniform(-0.2, 1.2, (500, 3))  # some outside the box: clamped into border cells
+    x[100:300] = x[5]  # one crowded cell: CUDA's atomics hand out its ranks in any order
     grid = NeighbourGrid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 0.1, len(x), device)
     grid.build(wp.array(x.astype(np.float32), dtype=wp.vec3, device=device))
     order, first = grid.order.numpy(), grid.first.numpy()
@@ -96,10 +97,8 @@ def test_grid_sorts_points_into_cells(device):
     np.testing.assert_array_equal(np.diff(key[order]) >= 0, True)  # slots in cell order
     assert first[0] == 0 and first[-1] == len(x) and len(first) == 1001
     np.testing.assert_array_equal(np.diff(first), np.bincount(key, minlength=1000))
-    # Stable: within a cell, particles keep their index order.
-    for c in np.unique(key)[:50]:
-        members = order[first[c] : first[c + 1]]
-        assert np.all(np.diff(members) > 0)
+    # Stable: within a cell, particles keep their index order (the order of a stable sort).
+    np.testing.assert_array_equal(order, np.argsort(key, kind="stable"))
 
 
 def test_grid_coarsens_a_domain_much_larger_than_its_particles():
@@ -270,3 +269,39 @@ def test_wall_ghosts_match_method_of_images(device):
     a_ref = ref.pressure_acceleration(xs, all_m, np.tile(rho_ref, 27), np.tile(p_ref, 27), H)[:400]
     # Self-images: pressure_acceleration skips j == i only for the real particle, as the kernel.
     assert rel_err(a, a_ref) < 1e-4
+
+
+@pytest.mark.parametrize("count", [0, 1, 257, 3001])
+def test_stability_check_kernel_matches_numpy(device, count):
+    """Block-reduced maxima and non-finite count against float64 NumPy, for counts that leave a
+    partial last block, with solids (ignored), NaN and infinite values among the fluid."""
+    from warp_erosion.kernels import diagnostics as k_diagnostics
+
+    rng = np.random.default_rng(count)
+    phase = np.where(rng.uniform(size=count) < 0.8, 0, 1).astype(np.int32)
+    x, v, a = (rng.normal(size=(count, 3)) * s for s in (1.0, 3.0, 50.0))
+    rho = rng.uniform(900.0, 1100.0, count)
+    if count > 3:
+        v[1, 0], x[2, 2], rho[3] = np.nan, np.inf, np.nan
+        v[count - 1] = 1e6  # the fastest, in the last (partial) block
+        phase[[1, 2, 3, count - 1]] = 0
+        v[phase == 1] *= 1e3  # solids never count
+    block = k_diagnostics.CHECK_BLOCK if wp.get_device(device).is_cuda else 1
+    extremes = wp.zeros(2, dtype=float, device=device)
+    bad = wp.zeros(1, dtype=wp.int32, device=device)
+    arrays = [wp.array(q.astype(np.float32), dtype=wp.vec3, device=device) for q in (x, v, a)]
+    arrays.append(wp.array(rho.astype(np.float32), dtype=float, device=device))
+    wp.launch_tiled(
+        k_diagnostics.check_fluid_state,
+        dim=[(count + block - 1) // block],
+        block_dim=block,
+        device=device,
+        inputs=[count, wp.array(phase, dtype=wp.int32, device=device), *arrays],
+        outputs=[extremes, bad],
+    )
+    fluid = phase == 0
+    finite = fluid & np.all(np.isfinite(np.hstack([x, v, a, rho[:, None]])), axis=1)
+    speed = np.linalg.norm(v[finite], axis=1).max(initial=0.0)
+    accel = np.linalg.norm(a[finite], axis=1).max(initial=0.0)
+    assert bad.numpy()[0] == np.count_nonzero(fluid & ~finite)
+    np.testing.assert_allclose(extremes.numpy(), [speed, accel], rtol=1e-6)

@@ -208,6 +208,9 @@ class Simulation:
         self._akinci = wp.array(np.asarray(akinci, np.int32), dtype=wp.int32, device=self.device)
         self._extremes = wp.zeros(2, dtype=float, device=self.device)
         self._non_finite = wp.zeros(1, dtype=wp.int32, device=self.device)
+        pinned = self.device.is_cuda
+        self._extremes_host = wp.zeros(2, dtype=float, device="cpu", pinned=pinned)
+        self._non_finite_host = wp.zeros(1, dtype=wp.int32, device="cpu", pinned=pinned)
         self._detached = wp.zeros(1, dtype=wp.int32, device=self.device)
         v0 = np.linalg.norm(scene.particles.velocities, axis=1)
         self.max_speed = float(v0.max(initial=0.0))
@@ -219,6 +222,8 @@ class Simulation:
         """Replay each frame's steps as a captured CUDA graph (CUDA only)."""
         self._graph = None
         self._graph_dt = None
+        self._reorder_graph = None
+        self._reorder_counts: Counter[str] = Counter()
         self._graph_block = 1
         self.erosion_interval = 4
         """Steps between applications of the erosion law (each over the time since the last):
@@ -297,7 +302,7 @@ class Simulation:
             Pass(
                 "neighbour_grid",
                 "step",
-                "radix sort + scan",
+                "counting sort",
                 True,
                 self.neighbours.describe() + ", every step (cells assigned in the position kernel)",
             ),
@@ -691,7 +696,7 @@ class Simulation:
                 s.positions,
                 s.velocities,
                 g.keys,
-                g.values,
+                g.ranks,
                 g.cell_counts,
             ],
         )
@@ -765,6 +770,21 @@ class Simulation:
         """
         if self.particle_count == 0:
             return
+        if self.use_graph:
+            # Its ten launches are one graph launch on CUDA: the arrays never move.
+            if self._reorder_graph is None:
+                before = Counter(self.launch_counts)
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._reorder_launches()
+                self._reorder_graph = capture.graph
+                self._reorder_counts = self.launch_counts - before
+                self.launch_counts = before  # capturing ran nothing
+            wp.capture_launch(self._reorder_graph)
+            self.launch_counts.update(self._reorder_counts)
+        else:
+            self._reorder_launches()
+
+    def _reorder_launches(self) -> None:
         self.launch_counts["reorder"] += 1
         # The grid's order stays untouched until the rebuild below: the gather reads it directly.
         wp.launch(
@@ -847,10 +867,16 @@ class Simulation:
         s = self.state
         self._extremes.zero_()
         self._non_finite.zero_()
-        self._launch(
-            "stability_check",
+        self.launch_counts["stability_check"] += 1
+        n = self.particle_count
+        block = k_diagnostics.CHECK_BLOCK if self.device.is_cuda else 1
+        wp.launch_tiled(
             k_diagnostics.check_fluid_state,
-            [
+            dim=[(n + block - 1) // block],
+            block_dim=block,
+            device=self.device,
+            inputs=[
+                n,
                 s.phase,
                 s.positions,
                 s.velocities,
@@ -860,8 +886,12 @@ class Simulation:
                 self._non_finite,
             ],
         )
-        non_finite = int(self._non_finite.numpy()[0])
-        speed, accel = (float(v) for v in self._extremes.numpy())
+        # Both results in one wait: asynchronous copies into pinned host memory, then one sync.
+        wp.copy(self._extremes_host, self._extremes)
+        wp.copy(self._non_finite_host, self._non_finite)
+        wp.synchronize_device(self.device)
+        non_finite = int(self._non_finite_host.numpy()[0])
+        speed, accel = (float(v) for v in self._extremes_host.numpy())
         limit = self.config.simulation.max_speed
         if non_finite == 0 and speed <= limit:
             self.max_speed, self.max_acceleration = speed, accel
