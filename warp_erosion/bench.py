@@ -98,8 +98,9 @@ PAPER_TABLE_1 = (
 )
 
 PEER_DIFFERENCES = (
-    "Integrator: the example's symplectic Euler (kick, drift: 2 launches) against our Velocity Verlet "
-    "(integrate positions, integrate velocities: 2 launches), with a walls pass between them.",
+    "Integrator: the example's symplectic Euler (kick, drift and a bounds pass: 3 launches) against "
+    "our Velocity Verlet, whose position update, wall projection and cell keys are one launch and "
+    "whose velocity update runs inside the force kernel.",
     "Spacing: the example's lattice spacing is its h (0.8), jittered by 0.001 h, so its neighbours "
     "sit on the rim of the kernel; ours uses smoothing_ratio 1 for that row (spacing = h = 0.8, no "
     "jitter). The h/2 rows use spacing 0.4 with the same h = 0.8 (our smoothing_ratio 2).",
@@ -123,8 +124,9 @@ PEER_DIFFERENCES = (
     "Neighbour grid: the example's wp.HashGrid of 25³ cells of size h aliases its 80-high column 4 "
     "times (2 at h/2); ours is a dense grid over the 80³ box, sorted by cell each step, its cells h/2 "
     "on CUDA and h on the CPU, coarsened to at most 32 cells per particle (0.78 ≈ h on CUDA here).",
-    "Checks: ours reads back a NaN/speed check every 10 steps (a device-to-host copy); the example "
-    "checks nothing.",
+    "Checks: ours reads back a NaN/speed check after every batch of steps (once per frame on CUDA, "
+    "every 10 steps on the CPU: a device-to-host copy and a wait), and gathers the particle arrays "
+    "into cell order before it; the example does neither.",
     "Timing: each of the example's timed frames restarts from its initial positions and "
     "velocities (its h/2 lattice blows apart within tens of substeps: its wrong-signed pressure "
     "repels); ours steps on, as a user would run it. `a→b neighbours` in the notes is the mean "

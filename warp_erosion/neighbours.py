@@ -6,7 +6,7 @@ values rank the particles within a cell), an exclusive prefix sum of the counts 
 cell's first sorted slot, and two launches place the particles: by cell and arrival rank, then
 by index within the cell, so that the order, and every sum over neighbours, is deterministic.
 It replaced a radix sort of (cell, particle) pairs: on an H100 at 62,500 particles and 10⁶
-cells CUB's five radix passes took 40 µs of a 94 µs step, the two placing passes take ~5 µs.
+cells CUB's five radix passes took 40 µs of a 94 µs step, the two placing passes take 4.3 µs.
 """
 
 from __future__ import annotations
