@@ -76,7 +76,7 @@ def test_scaled_example_has_the_quoted_size():
     import pytest
     import warp as wp
 
-    from warp_erosion import bench
+    from warp_erosion import bench_peer as bench
 
     try:
         _, _, scaled = bench._example_classes()
