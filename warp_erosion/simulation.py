@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from .blowup import SimulationBlowUp, blow_up
 from .config import SceneError
 from .kernels import boundary as k_boundary
 from .kernels import density as k_density
@@ -30,6 +31,7 @@ from .kernels import forces as k_forces
 from .kernels import integrate as k_integrate
 from .kernels import reorder as k_reorder
 from .neighbours import NeighbourGrid
+from .plan import Pass, pipeline_plan
 from .scene import Scene
 from .state import FLUID, SOLID, ParticleState
 from .timestep import StepLimits, sound_speed, step_limits
@@ -37,35 +39,6 @@ from .timestep import StepLimits, sound_speed, step_limits
 log = logging.getLogger(__name__)
 
 __all__ = ["MassBudget", "Pass", "Simulation", "SimulationBlowUp", "resolve_device"]
-
-
-class SimulationBlowUp(RuntimeError):
-    """The simulation became invalid (non-finite values or runaway speed).
-
-    Attributes: ``step``, ``time`` [s], ``particle`` (its id), ``quantity`` (what went wrong).
-    """
-
-    def __init__(self, message: str, *, step: int, time: float, particle: int, quantity: str):
-        super().__init__(message)
-        self.step = step
-        self.time = time
-        self.particle = particle
-        self.quantity = quantity
-
-
-@dataclass(frozen=True)
-class Pass:
-    """One pass of the pipeline: ``stage`` is "setup", "step", "frame" or "check".
-
-    ``fused``: the pass runs inside another pass's kernel (``kernel``), not as a launch of its own.
-    """
-
-    name: str
-    stage: str
-    kernel: str
-    enabled: bool
-    reason: str
-    fused: bool = False
 
 
 @dataclass(frozen=True)
@@ -254,145 +227,7 @@ class Simulation:
 
     def plan(self) -> list[Pass]:
         """Every pass the pipeline knows, whether this scene runs it, and why."""
-        f = self.config.fluid
-        walls = self.config.domain.walls
-        erodible = [o.name for o in self.scene.solids if o.erodible]
-        dt_reason = (
-            f"adaptive: limits re-evaluated each frame (now {self.dt:.3g} s, {self.dt_limit})"
-            if self.adaptive
-            else f"fixed dt = {self.dt:.3g} s"
-        )
-        return [
-            Pass(
-                "boundary_volume",
-                "setup",
-                "compute_boundary_mass",
-                self.has_solids,
-                f"boundary mass of {self.scene.solid_particle_count} solid samples (lattice mass for "
-                "volume samples, Akinci volumes for surface samples)"
-                if self.has_solids
-                else "no solid samples in the scene",
-            ),
-            Pass(
-                "xsph",
-                "step",
-                "compute_xsph_velocity",
-                self.has_xsph,
-                f"XSPH ε = {f.xsph:g}" if self.has_xsph else "[fluid].xsph = 0",
-            ),
-            Pass(
-                "integrate_positions",
-                "step",
-                "integrate_positions",
-                True,
-                f"Velocity Verlet: x' = x + v dt + a dt²/2; {dt_reason}",
-            ),
-            Pass(
-                "walls",
-                "step",
-                "integrate_positions",
-                self.has_walls,
-                f'[domain].walls = "{walls}": ghost particles in the density and force kernels, '
-                f"projection with restitution {self.config.domain.restitution} compiled into the "
-                "position kernel"
-                if self.has_walls
-                else '[domain].walls = "none": no ghosts, no projection compiled in',
-                fused=True,
-            ),
-            Pass(
-                "neighbour_grid",
-                "step",
-                "counting sort",
-                True,
-                self.neighbours.describe() + ", every step (cells assigned in the position kernel)",
-            ),
-            Pass(
-                "gather",
-                "step",
-                "gather_sorted_particles",
-                True,
-                "positions, lent masses, predicted velocities and phases packed in cell order",
-            ),
-            Pass(
-                "density_pressure",
-                "step",
-                "compute_density_pressure",
-                True,
-                f"poly6 density, {f.eos} EOS"
-                + (", p clamped ≥ 0" if f.clamp_negative_pressure else "")
-                + (", with solid boundary mass" if self.has_solids else ""),
-            ),
-            Pass(
-                "fluid_forces",
-                "step",
-                "compute_fluid_forces",
-                True,
-                "pressure (spiky) + gravity"
-                + (
-                    f" + viscosity μ = {f.viscosity:g} Pa·s"
-                    if self.has_viscosity
-                    else " (viscosity compiled out: [fluid].viscosity = 0)"
-                )
-                + (
-                    f" + artificial viscosity α = {f.artificial_viscosity:g}"
-                    if self.has_artificial_viscosity
-                    else ""
-                )
-                + (" + solid pressure/friction" if self.has_solids else ""),
-            ),
-            Pass(
-                "surface_tension",
-                "step",
-                "add_surface_tension",
-                self.has_surface_tension,
-                f"colour field, σ = {f.surface_tension:g} N/m"
-                if self.has_surface_tension
-                else "[fluid].surface_tension = 0",
-            ),
-            Pass(
-                "integrate_velocities",
-                "step",
-                "integrate_velocities" if self.has_surface_tension else "compute_fluid_forces",
-                True,
-                "Velocity Verlet: v' = v + (a + a') dt/2"
-                + ("" if self.has_surface_tension else ", in the force kernel (nothing adds to a' after it)"),
-                fused=not self.has_surface_tension,
-            ),
-            Pass(
-                "erosion",
-                "step",
-                "erode_solid_samples",
-                self.has_erosion,
-                f"excess shear stress on {', '.join(erodible)}, applied every {self.erosion_interval} steps"
-                if self.has_erosion
-                else ("no solids" if not self.has_solids else "every [[solid]] has erosion_rate = 0"),
-            ),
-            Pass(
-                "detach",
-                "frame",
-                "detach_eroded_samples",
-                self.has_erosion,
-                "eroded samples become fluid; boundary volumes recomputed; samples the fluid can now reach marked exposed"
-                if self.has_erosion
-                else "nothing erodes",
-            ),
-            Pass(
-                "reorder",
-                "frame",
-                "gather_*",
-                self.reorder,
-                "particle arrays gathered into the neighbour grid's cell order each frame"
-                + ("; steps replayed as a CUDA graph" if self.use_graph else ""),
-            ),
-            Pass(
-                "stability_check",
-                "check",
-                "check_fluid_state",
-                True,
-                f"every {self.check_interval} steps and each frame: NaN/Inf, "
-                f"speed > {self.config.simulation.max_speed:g} m/s",
-            ),
-        ]
+        return pipeline_plan(self)
 
     def _choose_time_step(self, initial: bool = False) -> None:
         sim = self.config.simulation
@@ -896,43 +731,14 @@ class Simulation:
         if non_finite == 0 and speed <= limit:
             self.max_speed, self.max_acceleration = speed, accel
             return
-        h = s.numpy(("positions", "velocities", "accelerations", "density", "phase", "ids"))
-        fluid = h["phase"] == FLUID
-        i, quantity, detail = -1, "", ""
-        if non_finite:
-            # The kernel also flags a vector whose float32 length overflows: check the same.
-            big = float(np.finfo(np.float32).max)
-            for name, label in (
-                ("velocities", "velocity"),
-                ("positions", "position"),
-                ("accelerations", "acceleration"),
-                ("density", "density"),
-            ):
-                a = h[name].reshape(len(fluid), -1).astype(np.float64)
-                with np.errstate(all="ignore"):
-                    size = np.sqrt(np.sum(a * a, axis=1))
-                bad = fluid & (~np.all(np.isfinite(a), axis=1) | ~(size <= big))
-                if bad.any():
-                    i = int(np.argmax(bad))
-                    quantity = f"non-finite {label}"
-                    detail = f"{non_finite} fluid particles have non-finite values"
-                    break
-        if i < 0:
-            with np.errstate(all="ignore"):
-                speeds = np.where(fluid, np.linalg.norm(h["velocities"].astype(np.float64), axis=1), -1.0)
-            i = int(np.nanargmax(speeds))
-            quantity = "speed"
-            detail = f"speed {speeds[i]:.4g} m/s exceeds [simulation].max_speed = {limit:g} m/s"
-        pid = int(h["ids"][i])
-        where = np.round(h["positions"][i].astype(np.float64), 4).tolist()
-        raise SimulationBlowUp(
-            f"simulation blew up at step {self.step_count} (t = {self.time:.5g} s): particle "
-            f"{pid} ({quantity}, at {where}); {detail}. Try a smaller [simulation].time_step "
-            f"(now {self.dt:.3g} s; stable bound {self.dt_bound:.3g} s), or more viscosity.",
+        raise blow_up(
+            s.numpy(("positions", "velocities", "accelerations", "density", "phase", "ids")),
+            non_finite,
+            limit,
             step=self.step_count,
             time=self.time,
-            particle=pid,
-            quantity=quantity,
+            dt=self.dt,
+            dt_bound=self.dt_bound,
         )
 
     # ---------------------------------------------------------------------------------------

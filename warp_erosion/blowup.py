@@ -1,0 +1,75 @@
+"""Blow-up reports: which particle went bad, how, where, and what to try."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .state import FLUID
+
+__all__ = ["SimulationBlowUp", "blow_up"]
+
+
+class SimulationBlowUp(RuntimeError):
+    """The simulation became invalid (non-finite values or runaway speed).
+
+    Attributes: ``step``, ``time`` [s], ``particle`` (its id), ``quantity`` (what went wrong).
+    """
+
+    def __init__(self, message: str, *, step: int, time: float, particle: int, quantity: str):
+        super().__init__(message)
+        self.step = step
+        self.time = time
+        self.particle = particle
+        self.quantity = quantity
+
+
+def blow_up(
+    host: dict[str, np.ndarray],
+    non_finite: int,
+    limit: float,
+    *,
+    step: int,
+    time: float,
+    dt: float,
+    dt_bound: float,
+) -> SimulationBlowUp:
+    """The error for a failed stability check, from the host copies ``host`` of the particle
+    arrays: the first fluid particle with a non-finite value (``non_finite`` of them were
+    counted), else the fastest one (beyond ``limit`` m/s)."""
+    fluid = host["phase"] == FLUID
+    i, quantity, detail = -1, "", ""
+    if non_finite:
+        # The kernel also flags a vector whose float32 length overflows: check the same.
+        big = float(np.finfo(np.float32).max)
+        for name, label in (
+            ("velocities", "velocity"),
+            ("positions", "position"),
+            ("accelerations", "acceleration"),
+            ("density", "density"),
+        ):
+            a = host[name].reshape(len(fluid), -1).astype(np.float64)
+            with np.errstate(all="ignore"):
+                size = np.sqrt(np.sum(a * a, axis=1))
+            bad = fluid & (~np.all(np.isfinite(a), axis=1) | ~(size <= big))
+            if bad.any():
+                i = int(np.argmax(bad))
+                quantity = f"non-finite {label}"
+                detail = f"{non_finite} fluid particles have non-finite values"
+                break
+    if i < 0:
+        with np.errstate(all="ignore"):
+            speeds = np.where(fluid, np.linalg.norm(host["velocities"].astype(np.float64), axis=1), -1.0)
+        i = int(np.nanargmax(speeds))
+        quantity = "speed"
+        detail = f"speed {speeds[i]:.4g} m/s exceeds [simulation].max_speed = {limit:g} m/s"
+    pid = int(host["ids"][i])
+    where = np.round(host["positions"][i].astype(np.float64), 4).tolist()
+    return SimulationBlowUp(
+        f"simulation blew up at step {step} (t = {time:.5g} s): particle "
+        f"{pid} ({quantity}, at {where}); {detail}. Try a smaller [simulation].time_step "
+        f"(now {dt:.3g} s; stable bound {dt_bound:.3g} s), or more viscosity.",
+        step=step,
+        time=time,
+        particle=pid,
+        quantity=quantity,
+    )
