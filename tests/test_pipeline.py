@@ -89,6 +89,18 @@ def test_blow_up_stops_with_step_time_and_particle(device):
     assert f"step {first_check}" in str(err) and "particle 7" in str(err)
 
 
+def test_overflowing_velocity_is_named_like_a_non_finite_one(device):
+    """Finite components whose float32 length overflows: the kernel counts the particle as
+    non-finite, and the report must find the same particle for the same reason."""
+    sim = Simulation(_scene(), device)
+    v = sim.state.velocities.numpy()
+    v[11] = (3e19, 3e19, 0.0)  # |v|² = 1.8e39 > float32 max
+    sim.state.velocities.assign(v)
+    with pytest.raises(SimulationBlowUp) as info:
+        sim.check_stability()
+    assert info.value.particle == 11 and info.value.quantity == "non-finite velocity"
+
+
 def test_runaway_speed_is_a_blow_up(device):
     sim = Simulation(_scene(simulation__max_speed=5.0), device)
     v = sim.state.velocities.numpy()

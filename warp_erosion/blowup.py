@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .state import FLUID
@@ -39,8 +41,9 @@ def blow_up(
     fluid = host["phase"] == FLUID
     i, quantity, detail = -1, "", ""
     if non_finite:
-        # The kernel also flags a vector whose float32 length overflows: check the same.
-        big = float(np.finfo(np.float32).max)
+        # The kernel also flags a vector whose float32 length overflows (its squared length
+        # exceeds the largest float32), finite components or not: check the same.
+        big = math.sqrt(float(np.finfo(np.float32).max))
         for name, label in (
             ("velocities", "velocity"),
             ("positions", "position"),
