@@ -192,7 +192,9 @@ def order_within_cells(
     """Counting sort, second half: atomics hand out arrival ranks in whatever order threads run,
     so each particle takes the slot of its rank by index among its cell's particles instead (a
     pass over its own cell: a few particles, not a sort). The order is then that of a stable
-    sort by cell, on every device and every run."""
+    sort by cell, on every device and every run. Where many particles crowd one cell (outside
+    the box, clamped into a border cell) the pass costs that cell's count per particle, as every
+    neighbour query there already does."""
     i = arrivals_in[wp.tid()]
     c = keys_in[i]
     start = first[c]
