@@ -5,9 +5,10 @@ clamping its coordinates into the box, so a particle outside it shares a border 
 stays exact, only slower where many particles have left. Each step the particles are sorted by
 the linear cell index ``cx + nx (cy + ny cz)``, particles of one cell in index order (so the
 result is deterministic), and ``first[c]`` holds the first sorted slot of cell ``c``
-(``first[cells]`` = the particle count). The cells of one x-row are then one run of slots, so a query visits a few
-rows of contiguous memory instead of 27 separate cells, and trims each row to the chord of the
-query sphere through it (../shared/design/PHYSICS.md §8: the distance test stays ours).
+(``first[cells]`` = the particle count). The cells of one x-row are then one run of slots, so a
+query visits a few rows of contiguous memory instead of 27 separate cells, and trims each row to
+the chord of the query sphere through it (../shared/design/PHYSICS.md §8: the distance test
+stays ours).
 
 A query of radius h around ``x``::
 

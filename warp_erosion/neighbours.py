@@ -100,7 +100,7 @@ class NeighbourGrid:
         self.cell_counts.zero_()
 
     def sort(self, count: int) -> None:
-        """Finish a build whose first ``count`` cells were assigned since :meth:`begin`."""
+        """Finish a build whose first ``count`` particles were assigned their cells since :meth:`begin`."""
         if count > self.capacity:
             raise ValueError(f"{count} points exceed the grid's capacity of {self.capacity}")
         # The last count stays 0, so first[cells] = n.
