@@ -225,7 +225,12 @@ def run_benchmarks(device: str, groups=GROUPS, quick: bool = False, full: bool =
         if group not in groups:
             continue
         if group == "solver":
-            rows += bench_solver(device, sizes, steps, repeats, find_largest=is_cuda and not quick)
+            # The developed-flow rows cost DEVELOPED_TIME of simulation each: on the CPU with
+            # --quick only the smallest size has them.
+            developed = sizes if is_cuda or not quick else sizes[:1]
+            rows += bench_solver(
+                device, sizes, steps, repeats, find_largest=is_cuda and not quick, developed=developed
+            )
         elif group == "passes":
             rows += bench_passes(device, 10**6 if is_cuda else 10**5, steps)
         elif group == "peer":

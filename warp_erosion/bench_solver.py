@@ -20,6 +20,7 @@ import warp as wp
 from .bench import BenchRow, _notes
 
 __all__ = [
+    "DEVELOPED_TIME",
     "LARGEST_CAP",
     "PAPER_TABLE_1",
     "bench_paper",
@@ -31,6 +32,13 @@ __all__ = [
 
 LARGEST_CAP = 20_000_000
 """The doubling search for the largest solver that fits stops below this particle count."""
+
+DEVELOPED_TIME = 0.25
+"""Simulated seconds of the standard scene's dam break before its 'after … of flow' rows are
+timed. The lattice start is a best case for the neighbour loops: every pair has the same
+geometry and, under gravity alone, zero relative velocity, so branches such as the artificial
+viscosity's approach test go the same way in every thread. Measured on the CPU at 10⁵ particles:
+the density and force passes took 40 and 39 ms at step 2, 95 and 73 ms at step 400."""
 
 PAPER_TABLE_1 = (
     # (particles, approximate FPS, h [m], dt [s]) as printed in the seed paper's Table 1 (§5.1).
@@ -251,11 +259,17 @@ def _with_positions(particles, positions: np.ndarray):
 
 
 def _simulation_runner(
-    scene_dict: dict, device: str, steps: int, warmup: int, positions: np.ndarray | None = None
+    scene_dict: dict,
+    device: str,
+    steps: int,
+    warmup: int,
+    positions: np.ndarray | None = None,
+    settle: float = 0.0,
 ) -> _Runner:
     """Our solver on the scene, warmed up; a batch is :meth:`Simulation.advance_steps` of ``steps``
     (the production path: cell-order gather, CUDA graph replay where available).
-    ``positions`` replaces the scene's initial particles (same mass) when given."""
+    ``positions`` replaces the scene's initial particles (same mass) when given; with ``settle``
+    > 0 the scene first runs whole frames until that much simulated time has passed."""
     from .scene import load_scene
     from .simulation import Simulation
 
@@ -270,9 +284,13 @@ def _simulation_runner(
     with _warnings_of("warp_erosion") as warnings:
         sim = Simulation(scene, device=device)
         sim.advance_steps(warmup)  # compiles, captures the graph, loads the check kernel
+        while sim.time < settle:
+            sim.advance_frame()  # frames choose dt from the state as the flow develops
     bytes_pp, memory = _memory_per_particle(
         device, pool_before, (sim, sim.state, sim.neighbours, sim._arrays_sorted), sim.particle_count
     )
+    if settle > 0.0:
+        neighbours_start = _mean_neighbours(sim.state.positions, sim.smoothing_length, sim.device)
 
     def batch(sim=sim) -> None:
         # The way frames step: gathered into cell order, replayed as a CUDA graph on CUDA.
@@ -296,9 +314,12 @@ def _simulation_runner(
     )
 
 
-def _time_simulation(scene_dict: dict, device: str, steps: int, repeats: int, warmup: int) -> _Timing:
-    """ms per :meth:`Simulation.step` of the scene, median of ``repeats`` batches of ``steps``."""
-    runner = _simulation_runner(scene_dict, device, steps, warmup)
+def _time_simulation(
+    scene_dict: dict, device: str, steps: int, repeats: int, warmup: int, settle: float = 0.0
+) -> _Timing:
+    """ms per :meth:`Simulation.step` of the scene, median of ``repeats`` batches of ``steps``
+    (after ``settle`` seconds of simulated flow, see :func:`_simulation_runner`)."""
+    runner = _simulation_runner(scene_dict, device, steps, warmup, settle=settle)
     timing = _time_runners([runner], device, repeats)[0]
     del runner
     _free()
@@ -348,23 +369,26 @@ def bench_solver(
     repeats: int = 5,
     warmup: int = 2,
     find_largest: bool = False,
+    developed: tuple[int, ...] = (),
 ) -> list[BenchRow]:
-    """Our solver on :func:`standard_scene` at each size in ``sizes``; with ``find_largest`` also the
-    largest count that fits on the device, doubling from ``max(sizes)`` until allocation fails or
-    :data:`LARGEST_CAP` is reached."""
+    """Our solver on :func:`standard_scene` at each size in ``sizes``, from its lattice start and,
+    for the sizes in ``developed``, again after :data:`DEVELOPED_TIME` of flow; with
+    ``find_largest`` also the largest count that fits on the device, doubling from ``max(sizes)``
+    until allocation fails or :data:`LARGEST_CAP` is reached."""
     wp.init()
     from .simulation import SimulationBlowUp
 
     rows = []
     for count in sizes:
-        try:
-            t = _time_simulation(standard_scene(count), device, steps, repeats, warmup)
-        except SimulationBlowUp as exc:
-            rows.append(_blow_up_row("solver", f"standard {_count_label(count)}", exc))
-            continue
-        rows.append(
-            _solver_row("solver", f"standard {_count_label(count)}", t, "Tait c 20 m/s, smoothing_ratio 2")
-        )
+        for settle in (0.0, DEVELOPED_TIME) if count in developed else (0.0,):
+            case = f"standard {_count_label(count)}" + (f", after {settle:g} s of flow" if settle else "")
+            try:
+                t = _time_simulation(standard_scene(count), device, steps, repeats, warmup, settle)
+            except SimulationBlowUp as exc:
+                rows.append(_blow_up_row("solver", case, exc))
+                continue
+            start = "from the lattice" if not settle else "the dam break under way"
+            rows.append(_solver_row("solver", case, t, f"Tait c 20 m/s, smoothing_ratio 2; {start}"))
     if find_largest:
         largest, reason = _largest_that_fits(device, max(sizes))
         if largest > max(sizes):
