@@ -36,9 +36,9 @@ def test_quick_solver_rows_are_well_formed(tmp_path):
     assert proc.stdout.count("| group ") == 1  # one table
     header, rows = _table_rows(proc.stdout)
     assert header == COLUMNS
-    # on CPU without --full: the 1e4 and 1e5 standard cases, nearest cube numbers
+    # on CPU without --full: the 1e4 and 1e5 standard cases, nearest cube numbers, 1e4 also under way
     assert [r[1] for r in rows] == ["standard 1e4", "standard 1e4, after 0.25 s of flow", "standard 1e5"]
-    assert [int(r[2]) for r in rows] == [22**3, 46**3]
+    assert [int(r[2]) for r in rows] == [22**3, 22**3, 46**3]
     for group, _case, particles, ms, per, rate, ratio, memory, notes in rows:
         assert group == "solver" and per == "step" and ratio == "—"
         ms, rate = float(ms), float(rate)
