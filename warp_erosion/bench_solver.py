@@ -35,10 +35,11 @@ LARGEST_CAP = 20_000_000
 
 DEVELOPED_TIME = 0.25
 """Simulated seconds of the standard scene's dam break before its 'after … of flow' rows are
-timed. The lattice start is a best case for the neighbour loops: every pair has the same
-geometry and, under gravity alone, zero relative velocity, so branches such as the artificial
-viscosity's approach test go the same way in every thread. Measured on the CPU at 10⁵ particles:
-the density and force passes took 40 and 39 ms at step 2, 95 and 73 ms at step 400."""
+timed. The lattice start is a best case for the neighbour loops: every query meets the same
+geometry and, under gravity alone, no pair moves relative to another, so data-dependent branches
+(a candidate in or out of h, the artificial viscosity's approach test) are predictable. Measured
+on the CPU at 10⁵ particles: the density and force passes took 40 and 39 ms at step 2, 95 and
+73 ms at step 400 (docs/physics.md §13)."""
 
 PAPER_TABLE_1 = (
     # (particles, approximate FPS, h [m], dt [s]) as printed in the seed paper's Table 1 (§5.1).
