@@ -286,7 +286,7 @@ def test_stability_check_kernel_matches_numpy(device, count):
         v[count - 1] = 1e6  # the fastest, in the last (partial) block
         phase[[1, 2, 3, count - 1]] = 0
         v[phase == 1] *= 1e3  # solids never count
-    block = k_diagnostics.CHECK_BLOCK if wp.get_device(device).is_cuda else 1
+    block = k_diagnostics.check_block_dim(wp.get_device(device))
     extremes = wp.zeros(2, dtype=float, device=device)
     bad = wp.zeros(1, dtype=wp.int32, device=device)
     arrays = [wp.array(q.astype(np.float32), dtype=wp.vec3, device=device) for q in (x, v, a)]

@@ -270,10 +270,17 @@ class Simulation:
     # Passes
     # ---------------------------------------------------------------------------------------
 
-    def _launch(self, name: str, kernel, inputs: list, dim: int | None = None) -> None:
+    def _launch(self, name: str, kernel, inputs: list, dim: int | None = None, block_dim: int = 0) -> None:
+        """Launch over ``dim`` threads (default: one per particle); with ``block_dim`` > 0 as a
+        tiled launch over enough blocks of that size to cover them."""
         self.launch_counts[name] += 1
         start = self._profile_start()
-        wp.launch(kernel, dim=self.particle_count if dim is None else dim, inputs=inputs, device=self.device)
+        n = self.particle_count if dim is None else dim
+        if block_dim > 0:
+            blocks = (n + block_dim - 1) // block_dim
+            wp.launch_tiled(kernel, dim=[blocks], inputs=inputs, block_dim=block_dim, device=self.device)
+        else:
+            wp.launch(kernel, dim=n, inputs=inputs, device=self.device)
         self._profile_stop(name, start)
 
     def _build_grid(self, assigned: bool = False) -> None:
@@ -702,16 +709,11 @@ class Simulation:
         s = self.state
         self._extremes.zero_()
         self._non_finite.zero_()
-        self.launch_counts["stability_check"] += 1
-        n = self.particle_count
-        block = k_diagnostics.CHECK_BLOCK if self.device.is_cuda else 1
-        wp.launch_tiled(
+        self._launch(
+            "stability_check",
             k_diagnostics.check_fluid_state,
-            dim=[(n + block - 1) // block],
-            block_dim=block,
-            device=self.device,
-            inputs=[
-                n,
+            [
+                self.particle_count,
                 s.phase,
                 s.positions,
                 s.velocities,
@@ -720,6 +722,7 @@ class Simulation:
                 self._extremes,
                 self._non_finite,
             ],
+            block_dim=k_diagnostics.check_block_dim(self.device),
         )
         # Both results in one wait: asynchronous copies into pinned host memory, then one sync.
         wp.copy(self._extremes_host, self._extremes)
