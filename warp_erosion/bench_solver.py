@@ -278,9 +278,6 @@ def _simulation_runner(
     scene = load_scene(scene_dict)
     if positions is not None:
         scene.particles = _with_positions(scene.particles, positions)
-    start = wp.array(scene.particles.positions, dtype=wp.vec3, device=device)
-    neighbours_start = _mean_neighbours(start, scene.config.fluid.smoothing_length, device)
-    del start
     pool_before = _pool_bytes(device)
     with _warnings_of("warp_erosion") as warnings:
         sim = Simulation(scene, device=device)
@@ -290,8 +287,8 @@ def _simulation_runner(
     bytes_pp, memory = _memory_per_particle(
         device, pool_before, (sim, sim.state, sim.neighbours, sim._arrays_sorted), sim.particle_count
     )
-    if settle > 0.0:
-        neighbours_start = _mean_neighbours(sim.state.positions, sim.smoothing_length, sim.device)
+    # After the memory reading: the count builds a grid of its own.
+    neighbours_start = _mean_neighbours(sim.state.positions, sim.smoothing_length, sim.device)
 
     def batch(sim=sim) -> None:
         # The way frames step: gathered into cell order, replayed as a CUDA graph on CUDA.
