@@ -34,25 +34,13 @@ usd = "resumable.usdc"
 """
 
 
+def _command(scene: Path, out: Path, *args: str) -> list[str]:
+    run = [sys.executable, "-m", "warp_erosion.run", str(scene)]
+    return [*run, "--device", "cpu", "--output", str(out), "--quiet", *args]
+
+
 def _run(scene: Path, out: Path, *args: str, **kw):
-    return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "warp_erosion.run",
-            str(scene),
-            "--device",
-            "cpu",
-            "--output",
-            str(out),
-            "--quiet",
-            *args,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        **kw,
-    )
+    return subprocess.run(_command(scene, out, *args), capture_output=True, text=True, timeout=300, **kw)
 
 
 def _final(out: Path) -> dict:
@@ -99,19 +87,7 @@ def _start_long_run(tmp_path, frames_to_wait_for: int):
     scene.write_text(SCENE)
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "warp_erosion.run",
-            str(scene),
-            "--device",
-            "cpu",
-            "--output",
-            str(out),
-            "--quiet",
-            "--frames",
-            "400",
-        ],
+        _command(scene, out, "--frames", "400"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
