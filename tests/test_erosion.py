@@ -10,9 +10,9 @@ import warp as wp
 
 from warp_erosion.config import load_scene_config
 from warp_erosion.kernels import solids as k_solids
+from warp_erosion.model import FLUID, SOLID
 from warp_erosion.scene import Scene
-from warp_erosion.simulation import Simulation
-from warp_erosion.state import FLUID, SOLID
+from warp_erosion.solver import Simulation
 
 # A slab of solid on the floor (a box mesh, volume-sampled) under a block of fluid.
 SLAB = {

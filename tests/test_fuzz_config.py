@@ -38,8 +38,8 @@ from hypothesis import strategies as st
 from warp_erosion.config import SceneConfig, SceneError, load_scene_config
 from warp_erosion.docs import collect_tables
 from warp_erosion.mesh import BUILTIN_MESHES, MeshError
+from warp_erosion.model import FLUID, SOLID
 from warp_erosion.scene import Scene
-from warp_erosion.state import FLUID, SOLID
 
 # No example database (the runs leave nothing behind in the work tree) and derandomized: CI
 # runs the same examples every time, so a new finding shows up here, not as a flaky CI run.
@@ -642,7 +642,7 @@ def test_tiny_rest_density_gives_particles_with_mass():
 
 
 def test_a_huge_domain_is_a_clean_error_for_the_simulation():
-    from warp_erosion.simulation import Simulation
+    from warp_erosion.solver import Simulation
 
     data = {"fluid": BLOCK, "domain": {"lower": [-1e308] * 3, "upper": [1e308] * 3}}
     with pytest.raises(SceneError) as info:  # the extent overflows: refused while loading

@@ -16,7 +16,7 @@ from warp_erosion.config import (
     SimulationConfig,
 )
 from warp_erosion.scene import Scene, fluid_particle_mass, poly6_lattice_sum
-from warp_erosion.simulation import Simulation
+from warp_erosion.solver import Simulation
 
 H = 0.1
 

@@ -9,7 +9,7 @@ import pytest
 
 from warp_erosion.config import load_scene_config
 from warp_erosion.scene import Scene, load_scene
-from warp_erosion.simulation import Simulation, SimulationBlowUp
+from warp_erosion.solver import Simulation, SimulationBlowUp
 
 BASE = {
     "simulation": {"fps": 50, "frames": 2},

@@ -25,6 +25,7 @@ from .config import (
     load_scene_config,
 )
 from .mesh import BUILTIN_MESHES, MeshError, TriangleMesh, load_mesh
+from .model import FLUID, INACTIVE, SOLID, ParticleSet, ParticleState
 from .neighbours import NeighbourGrid
 from .render import Camera, Image, Light, RenderSettings, color_by, render_splats, save_png
 from .sampling import (
@@ -35,8 +36,7 @@ from .sampling import (
     write_ply,
 )
 from .scene import Scene, load_scene
-from .simulation import MassBudget, Simulation, SimulationBlowUp
-from .state import FLUID, INACTIVE, SOLID, ParticleSet, ParticleState
+from .solver import MassBudget, Simulation, SimulationBlowUp
 from .usd import UsdCacheWriter, read_usd_frames
 
 __version__ = "0.1.0"

@@ -405,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     wp.config.log_level = wp.LOG_WARNING
     wp.config.quiet = True
     from .config import SceneError
-    from .simulation import resolve_device
+    from .device import resolve_device
 
     try:
         device = resolve_device(args.device)

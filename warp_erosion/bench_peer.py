@@ -184,7 +184,7 @@ def bench_peer(
     except ImportError as exc:
         print(f"peer: skipped, warp.examples.core.example_sph is not importable ({exc})")
         return []
-    from .simulation import SimulationBlowUp
+    from .solver import SimulationBlowUp
 
     h = 0.8  # the example's smoothing_length
     cases = [

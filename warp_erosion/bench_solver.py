@@ -252,7 +252,7 @@ def _time_runners(runners: list[_Runner], device, repeats: int) -> list[_Timing]
 
 def _with_positions(particles, positions: np.ndarray):
     """Fluid particles at ``positions``, at rest, with the mass of the scene's own fluid particles."""
-    from .state import FLUID, ParticleSet
+    from .model import FLUID, ParticleSet
 
     n = len(positions)
     mass = float(particles.mass[particles.phase == FLUID][0])
@@ -272,7 +272,7 @@ def _simulation_runner(
     ``positions`` replaces the scene's initial particles (same mass) when given; with ``settle``
     > 0 the scene first runs whole frames until that much simulated time has passed."""
     from .scene import load_scene
-    from .simulation import Simulation
+    from .solver import Simulation
 
     _free()
     scene = load_scene(scene_dict)
@@ -374,7 +374,7 @@ def bench_solver(
     ``find_largest`` also the largest count that fits on the device, doubling from ``max(sizes)``
     until allocation fails or :data:`LARGEST_CAP` is reached."""
     wp.init()
-    from .simulation import SimulationBlowUp
+    from .solver import SimulationBlowUp
 
     rows = []
     for count in sizes:
@@ -407,7 +407,7 @@ def bench_solver(
 def _largest_that_fits(device: str, start: int) -> tuple[int, str]:
     """Double ``start`` while a standard scene of that size builds and steps on ``device``."""
     from .scene import load_scene
-    from .simulation import Simulation
+    from .solver import Simulation
 
     largest, count = start, 2 * start
     while count <= LARGEST_CAP:
@@ -431,7 +431,7 @@ def bench_passes(device: str, count: int, steps: int = 5) -> list[BenchRow]:
     (:meth:`Simulation.profile_passes`; the device is synchronised around every pass, so the
     rows add up to more than a normal step on CUDA, where launches overlap)."""
     from .scene import load_scene
-    from .simulation import Simulation
+    from .solver import Simulation
 
     _free()
     sim = Simulation(load_scene(standard_scene(count)), device=device)
@@ -450,7 +450,7 @@ def bench_passes(device: str, count: int, steps: int = 5) -> list[BenchRow]:
 def bench_paper(device: str, steps: int = 5, repeats: int = 5, warmup: int = 2) -> list[BenchRow]:
     """The seed paper's Table 1 cases on :func:`paper_scene`; ``ratio`` = our steps/s ÷ paper FPS."""
     wp.init()
-    from .simulation import SimulationBlowUp
+    from .solver import SimulationBlowUp
 
     rows = []
     for count, fps, h, dt in PAPER_TABLE_1:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import re
 import tomllib
 import types
 import typing
@@ -20,23 +19,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from .errors import InputError
+
 Vec3 = tuple[float, float, float]
 
 
-class SceneError(ValueError):
-    """A scene file or scene object is invalid; the message names the key and the value.
-
-    The message is always one line: line breaks from quoted values or from a library's error
-    text are folded into spaces.
-    """
-
-    def __init__(self, message: str):
-        super().__init__(one_line(message))
-
-
-def one_line(text: str) -> str:
-    """``text`` with every run of line breaks (and the indentation after them) made one space."""
-    return re.sub(r"\s*[\r\n]+\s*", " ", str(text)).strip()
+class SceneError(InputError):
+    """A scene file or scene object is invalid; the message names the key and the value."""
 
 
 def param(

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["BUILTIN_MESHES", "MeshError", "TriangleMesh", "load_mesh"]
 
 logger = logging.getLogger(__name__)
@@ -45,15 +47,8 @@ _USD_PRIM_PATTERN = re.compile(r"^(?P<file>.+\.usd[acz]?):(?P<prim>/.*)$", re.IG
 _DEGENERATE_AREA_FRACTION = 1e-12
 
 
-class MeshError(ValueError):
-    """A mesh source that cannot be used: missing file, unknown name, empty or invalid geometry.
-
-    The message is one line (a library's multi-line error text is folded into it)."""
-
-    def __init__(self, message: str):
-        import re
-
-        super().__init__(re.sub(r"\s*[\r\n]+\s*", " ", str(message)).strip())
+class MeshError(InputError):
+    """A mesh source that cannot be used: missing file, unknown name, empty or invalid geometry."""
 
 
 @dataclass(frozen=True, eq=False)

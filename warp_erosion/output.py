@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .state import FLUID, SOLID
+from .model import FLUID, SOLID
 
 STATE_ARRAYS = (
     "positions",

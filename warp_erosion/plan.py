@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .simulation import Simulation
+    from .solver import Simulation
 
 __all__ = ["Pass", "pipeline_plan"]
 

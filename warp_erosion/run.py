@@ -82,10 +82,11 @@ def main(argv: list[str] | None = None) -> int:
 
     wp.config.log_level = wp.LOG_DEBUG if args.verbose else wp.LOG_WARNING
     from .config import SceneError
+    from .device import resolve_device
     from .mesh import MeshError
     from .output import FrameRenderer, NpzFrameWriter, UsdFrameWriter, write_checkpoint
     from .scene import load_scene
-    from .simulation import Simulation, SimulationBlowUp, resolve_device
+    from .solver import Simulation, SimulationBlowUp
 
     try:
         if args.frames is not None and args.frames <= 0:

@@ -30,9 +30,9 @@ from .config import (
 from .kernels import neighbours as k_neighbours
 from .kernels import solids as k_solids
 from .mesh import MeshError, TriangleMesh, load_mesh
+from .model import FLUID, SOLID, ParticleSet
 from .neighbours import NeighbourGrid
 from .sampling import sample_surface, sample_volume
-from .state import FLUID, SOLID, ParticleSet
 
 log = logging.getLogger(__name__)
 

@@ -34,7 +34,7 @@ from typing import Any
 import warp as wp
 
 from ..config import SceneError
-from ..simulation import resolve_device
+from ..device import resolve_device
 from .accuracy import (
     AccuracyPlan,
     accuracy_study,

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..simulation import Simulation, SimulationBlowUp
+from ..solver import Simulation, SimulationBlowUp
 from .metrics import compare_front, expected_tv_distance, load_martin_moyce, pareto_front, surge_front
 from .scenes import _dt_mode, _simulation, _sync, _warm_up, dam_break_scene, hydrostatic_scene
 

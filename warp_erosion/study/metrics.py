@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from ..config import SceneConfig
+from ..model import FLUID
 from ..scene import poly6_lattice_sum
-from ..simulation import Simulation
-from ..state import FLUID
+from ..solver import Simulation
 
 FRONT_PERCENTILE = 99.5
 """The surge front is this percentile of x over the bottom layer (see :func:`surge_front`)."""

@@ -13,7 +13,7 @@ import warp as wp
 
 from ..config import SceneConfig, load_scene_config
 from ..scene import Scene, builtin_scene_path
-from ..simulation import Simulation
+from ..solver import Simulation
 
 FRONT_FPS = 120.0
 """Output rate of the dam-break runs: the front is read every 1/120 s (ΔT ≈ 0.08)."""

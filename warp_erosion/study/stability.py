@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..config import SceneError
-from ..simulation import Simulation, SimulationBlowUp
+from ..solver import Simulation, SimulationBlowUp
 from .metrics import _fluid_energy
 from .scenes import _deep_merge, _dt_mode, _simulation, has_config_key
 

@@ -12,10 +12,10 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 import warp as wp
 
-FLUID = 0
-SOLID = 1
-INACTIVE = 2
-PHASE_NAMES = {FLUID: "fluid", SOLID: "solid", INACTIVE: "inactive"}
+from ..kernels.phase import Phase
+
+FLUID, SOLID, INACTIVE = Phase.FLUID, Phase.SOLID, Phase.INACTIVE
+PHASE_NAMES = {p: p.label for p in Phase}
 
 
 @dataclass

@@ -15,30 +15,31 @@ import logging
 import math
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
+from ..config import SceneError
+from ..device import resolve_device
+from ..kernels import boundary as k_boundary
+from ..kernels import density as k_density
+from ..kernels import diagnostics as k_diagnostics
+from ..kernels import erosion as k_erosion
+from ..kernels import forces as k_forces
+from ..kernels import integrate as k_integrate
+from ..kernels import reorder as k_reorder
+from ..model.state import FLUID, SOLID, ParticleState
+from ..neighbours import NeighbourGrid
+from ..plan import Pass, pipeline_plan
+from ..scene import Scene
 from .blowup import SimulationBlowUp, blow_up
-from .config import SceneError
-from .kernels import boundary as k_boundary
-from .kernels import density as k_density
-from .kernels import diagnostics as k_diagnostics
-from .kernels import erosion as k_erosion
-from .kernels import forces as k_forces
-from .kernels import integrate as k_integrate
-from .kernels import reorder as k_reorder
-from .neighbours import NeighbourGrid
-from .plan import Pass, pipeline_plan
-from .scene import Scene
-from .state import FLUID, SOLID, ParticleState
 from .timestep import StepLimits, sound_speed, step_limits
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MassBudget", "Pass", "Simulation", "SimulationBlowUp", "resolve_device"]
+__all__ = ["MassBudget", "Simulation", "SimulationBlowUp"]
 
 
 @dataclass(frozen=True)
@@ -59,19 +60,6 @@ class MassBudget:
     @property
     def total(self) -> float:
         return self.fluid + self.solid
-
-
-def resolve_device(device: str | None) -> str:
-    """``"auto"``/None → ``"cuda"`` when a CUDA device is present, else ``"cpu"``."""
-    if device in (None, "auto"):
-        return "cuda" if wp.is_cuda_available() else "cpu"
-    if device == "cuda" or device.startswith("cuda:"):
-        if not wp.is_cuda_available():
-            raise SceneError(f"device {device!r}: no CUDA device is available here; use cpu or auto")
-        return device
-    if device == "cpu":
-        return device
-    raise SceneError(f"device {device!r}: expected cpu, cuda, cuda:N or auto")
 
 
 def _particle_arrays(state: ParticleState, copy: bool = False) -> k_reorder.ParticleArrays:
@@ -123,8 +111,13 @@ class Simulation:
         *,
         cell_ratio: float | None = None,
         list_capacity: int | None = None,
+        strict: bool | None = None,
     ):
         self.scene = scene
+        self.strict = scene.config.simulation.strict if strict is None else bool(strict)
+        """Refuse a fixed time step above the stability bound instead of warning (default: the
+        scene's ``[simulation].strict``). A run option: the scene, and so the checkpoint
+        fingerprint, is the same either way."""
         self.config = scene.config
         self.device = wp.get_device(resolve_device(device))
         cfg = self.config
@@ -259,8 +252,9 @@ class Simulation:
                     f"{bound:.3g} s set by the {limit_name} limit"
                     + ("" if initial else f" at t = {self.time:.4g} s")
                 )
-                if sim.strict:
-                    raise SceneError(msg + " ([simulation].strict = true)")
+                if self.strict:
+                    source = "[simulation].strict = true" if sim.strict else "strict run: --strict"
+                    raise SceneError(f"{msg} ({source})")
                 log.warning("%s; the run may blow up", msg)
                 self._warned_limits.add(limit_name)
         self.steps_per_frame = max(1, math.ceil(self.frame_dt / target - 1e-9))
@@ -682,10 +676,16 @@ class Simulation:
         frames: int | None = None,
         seconds: float | None = None,
         on_frame: Callable[[Simulation], None] | None = None,
+        writers: Sequence = (),
     ) -> None:
         """Advance ``frames`` frames (default: the scene's ``[simulation].frames``) or
-        ``seconds`` of simulated time (rounded up to whole frames); ``on_frame(sim)`` is called
-        after each completed, checked frame."""
+        ``seconds`` of simulated time (rounded up to whole frames).
+
+        ``writers`` (see :mod:`warp_erosion.output`) are driven in order: ``start(sim)`` before
+        the first frame, ``write(sim)`` after each completed, checked frame, ``close()`` at the
+        end, also when the run stops early (a blow-up, Ctrl-C). ``on_frame(sim)`` is called after
+        the writers of each frame.
+        """
         if frames is not None and seconds is not None:
             raise ValueError("run(): give frames or seconds, not both")
         if seconds is not None:
@@ -696,10 +696,19 @@ class Simulation:
             frames = self.config.simulation.frames
         if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
             raise ValueError(f"run(frames={frames!r}): expected a non-negative integer")
-        for _ in range(frames):
-            self.advance_frame()
-            if on_frame is not None:
-                on_frame(self)
+        writers = list(writers)
+        try:
+            for w in writers:
+                w.start(self)
+            for _ in range(frames):
+                self.advance_frame()
+                for w in writers:
+                    w.write(self)
+                if on_frame is not None:
+                    on_frame(self)
+        finally:
+            for w in writers:
+                w.close()
 
     def check_stability(self) -> None:
         """Raise :class:`SimulationBlowUp` if any fluid value is non-finite or too fast;

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .state import FLUID
+from ..model import FLUID
 
 __all__ = ["SimulationBlowUp", "blow_up"]
 
