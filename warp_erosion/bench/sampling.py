@@ -1,6 +1,6 @@
-"""Surface-sampling benchmark: our Warp sampler against trimesh's on the Stanford bunny.
+"""The ``sampling`` rows, surface sampling: our Warp sampler against trimesh's on the Stanford bunny.
 
-Run ``python -m warp_erosion.bench_sampling [device ...]`` for a table. Every timing is the median
+Run ``python -m warp_erosion.bench.sampling [device ...]`` for a table. Every timing is the median
 of ``repeats`` runs after one warm-up, in one process, so the rows of one call compare directly.
 
 Rows, per sample count:

@@ -1,6 +1,7 @@
-"""Cost per frame of the USD particle cache (:mod:`warp_erosion.usd`), in time and disk.
+"""The ``usd`` rows: cost per frame of the USD particle cache (:mod:`warp_erosion.output.usd`), in time
+and disk.
 
-Run ``python -m warp_erosion.bench_usd`` for the table. Each frame holds two groups whose counts change
+Run ``python -m warp_erosion.bench.usd`` for the table. Each frame holds two groups whose counts change
 from frame to frame, as erosion turns solid into fluid: ``fluid`` and ``solid``, with positions,
 velocities, ids and a scalar width (the writer adds extent and the default displayColor). The
 ``all_fields`` rows add normals, density, pressure, phase and per-point colours.
@@ -15,6 +16,7 @@ longer opens at all; a text layer is rewritten whole, so its cost grows with eve
 from __future__ import annotations
 
 import argparse
+import re
 import shutil
 import statistics
 import tempfile
@@ -24,7 +26,8 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Vt
 
-from warp_erosion.usd import UsdCacheWriter
+from warp_erosion.model import FLUID, SOLID
+from warp_erosion.output.usd import UsdCacheWriter
 
 __all__ = ["bench_usd"]
 
@@ -50,10 +53,17 @@ def _frame_groups(
             group["normals"] = np.broadcast_to(np.array([0, 1, 0], np.float32), (n, 3))
             group["density"] = np.full(n, 1000.0, np.float32)
             group["pressure"] = positions[part, 1] * 9.81e3
-            group["phase"] = np.full(n, 0 if name == "fluid" else 1, np.int32)
+            group["phase"] = np.full(n, FLUID if name == "fluid" else SOLID, np.int32)
             group["colors"] = np.abs(velocity[part])
         groups[name] = group
     return groups
+
+
+def _frame_layers(frames_dir: Path, root: Path) -> list[Path]:
+    """The frame layers of the cache at ``root``: the files ``<stem>.<frame number><suffix>`` in its
+    ``frames_dir`` (not its manifest or static layer)."""
+    name = re.compile(rf"{re.escape(root.stem)}\.\d+{re.escape(root.suffix)}")
+    return sorted(p for p in frames_dir.iterdir() if name.fullmatch(p.name))
 
 
 def _bench_writer(
@@ -70,7 +80,9 @@ def _bench_writer(
             start = time.perf_counter()
             writer.write_frame(frame, groups)
             seconds.append(time.perf_counter() - start)
-        frame_bytes = [writer._frame_path(f).stat().st_size for f in range(frames)]
+    frame_bytes = [layer.stat().st_size for layer in _frame_layers(writer.frames_dir, path)]
+    if len(frame_bytes) != frames:
+        raise RuntimeError(f"found {len(frame_bytes)} frame layers in {writer.frames_dir}, wrote {frames}")
     return {
         "name": name,
         "points": count,

@@ -1,12 +1,13 @@
-"""Splat renderer benchmark: milliseconds per frame against splat count, per device.
+"""The ``render`` rows, the splat renderer: milliseconds per frame against splat count, per device.
 
 The scene is a unit sphere of evenly spread splats (a Fibonacci lattice), normals outward, radius
-1.5 × the mean spacing (PHYSICS.md §7), framed to fill the image height. Two rows per size:
+1.5 × the mean spacing (overlapping discs, docs/physics.md §14), framed to fill the image height.
+Two rows per size:
 
 - ``splat_frame``: the three passes on device arrays (clear, visibility, blend, shade), synchronised;
 - ``splat_frame+readback``: the same plus copying the RGB image back to a NumPy array.
 
-Run ``python -m warp_erosion.bench_render [device ...]`` for a table (default: every device Warp sees).
+Run ``python -m warp_erosion.bench.render [device ...]`` for a table (default: every device Warp sees).
 Target on an H100: 10^6 splats in ≤ 5 ms at 1920×1080.
 """
 

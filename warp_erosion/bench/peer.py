@@ -1,28 +1,36 @@
-"""The ``peer`` rows of :mod:`warp_erosion.bench`: NVIDIA Warp's own
-``warp.examples.core.example_sph`` (imported, not copied) on its own configuration, next to our
-solver on a scene that reproduces it (:func:`example_scene`); the differences between the two are
-:data:`PEER_DIFFERENCES`, printed under the table."""
+"""The ``peer`` rows: NVIDIA Warp's own ``warp.examples.core.example_sph`` (imported, not copied)
+on its own configuration, next to our solver on a scene that reproduces it (:func:`example_scene`);
+the differences between the two are :data:`PEER_DIFFERENCES`, printed under the table
+(:func:`differences_markdown`)."""
 
 from __future__ import annotations
 
 import warp as wp
 
-from .bench import BenchRow
-from .bench_solver import (
-    _blow_up_row,
-    _fixed_step,
-    _free,
-    _mean_neighbours,
-    _memory_per_particle,
-    _pool_bytes,
-    _Runner,
-    _scoped_timers_off,
-    _simulation_runner,
-    _solver_row,
-    _time_runners,
+from ..solver import SimulationBlowUp
+from .table import BenchRow
+from .timing import (
+    Runner,
+    blow_up_row,
+    fixed_step,
+    free_memory,
+    mean_neighbours,
+    memory_per_particle,
+    pool_bytes,
+    scoped_timers_off,
+    simulation_runner,
+    solver_row,
+    time_runners,
 )
 
-__all__ = ["PEER_DIFFERENCES", "PEER_SCALED_H", "bench_peer", "example_scene"]
+__all__ = [
+    "PEER_DIFFERENCES",
+    "PEER_SCALED_H",
+    "bench_peer",
+    "differences_markdown",
+    "example_classes",
+    "example_scene",
+]
 
 PEER_SCALED_H = 0.3
 """h of the large peer case: the example's n = 80·20·20/h³ is then 1.19 M particles."""
@@ -37,7 +45,7 @@ PEER_DIFFERENCES = (
     "Mass and rest density: the example's m = 0.01 h³ with rest density 1 starts its fluid at "
     "ρ ≈ 0.016 (0.08 at h/2), so its pressure k(ρ - ρ0) is ≈ -20 everywhere; ours sets "
     "m = ρ0 / Σ W, so ρ = ρ0 = 1 at the start.",
-    "Pressure force: the example's (p_i + p_j) / (2 ρ_j) with the opposite sign (PHYSICS.md §2); "
+    "Pressure force: the example's (p_i + p_j) / (2 ρ_j) with the opposite sign (docs/physics.md §5); "
     "ours the symmetric p_i/ρ_i² + p_j/ρ_j². Same EOS form (ideal gas, k = 20, p0 = 0), same "
     "viscosity μ = 0.025 (Müller), same gravity -0.1 m/s², no surface tension, no artificial "
     "viscosity (compiled out in ours), no pressure clamp.",
@@ -77,7 +85,7 @@ def example_scene(spacing: float, smoothing_length: float, block_upper) -> dict:
     ``[0, block_upper]`` and the given support radius (see :data:`PEER_DIFFERENCES`)."""
     return {
         "name": "example_sph_peer",
-        "simulation": {**_fixed_step(0.01 * smoothing_length), "gravity": [0.0, -0.1, 0.0]},
+        "simulation": {**fixed_step(0.01 * smoothing_length), "gravity": [0.0, -0.1, 0.0]},
         "domain": {
             "lower": [0.0, 0.0, 0.0],
             "upper": [80.0, 80.0, 80.0],
@@ -104,7 +112,15 @@ def example_scene(spacing: float, smoothing_length: float, block_upper) -> dict:
 # ------------------------------------------------------------------------------------------------
 
 
-def _example_classes():
+def differences_markdown() -> str:
+    """:data:`PEER_DIFFERENCES` as the Markdown list written under a table that has peer rows."""
+    lines = ["What differs between `example_sph` and our scene for it:", ""]
+    return "\n".join(lines + [f"- {text}" for text in PEER_DIFFERENCES])
+
+
+def example_classes() -> tuple[type, type, type]:
+    """``example_sph.Example`` and two subclasses: re-laid at spacing h/2, and that at h =
+    :data:`PEER_SCALED_H`. Raises ImportError where Warp ships without its examples."""
     from warp.examples.core import example_sph
 
     class ExampleHalfSpacing(example_sph.Example):
@@ -130,14 +146,14 @@ def _example_classes():
     return example_sph.Example, ExampleHalfSpacing, ExampleHalfSpacingScaled
 
 
-def _example_runner(example_cls, device: str, substeps: int) -> _Runner:
+def _example_runner(example_cls, device: str, substeps: int) -> Runner:
     """The example, warmed up; a batch is one ``step()`` (one frame) with
     ``sim_step_to_frame_ratio`` set to ``substeps``. Every batch starts from the example's initial
     positions and velocities (restored outside the timed span): its h/2 lattice blows apart within
     tens of substeps, which would time a thinning gas."""
-    _free()
-    pool_before = _pool_bytes(device)
-    with wp.ScopedDevice(device), _scoped_timers_off():
+    free_memory()
+    pool_before = pool_bytes(device)
+    with wp.ScopedDevice(device), scoped_timers_off():
         example = example_cls(stage_path=None)  # compiles/loads its module: not timed
         # copies: on the CPU, numpy() is a view of the device array itself
         x0, v0 = example.x.numpy().copy(), example.v.numpy().copy()
@@ -148,15 +164,15 @@ def _example_runner(example_cls, device: str, substeps: int) -> _Runner:
 
         example.sim_step_to_frame_ratio = 1
         example.step()  # warm-up: first hash-grid build and launch of every kernel
-        bytes_pp, memory = _memory_per_particle(device, pool_before, (example,), example.n)
+        bytes_pp, memory = memory_per_particle(device, pool_before, (example,), example.n)
         example.sim_step_to_frame_ratio = substeps
         reset()
-        neighbours_start = _mean_neighbours(example.x, example.smoothing_length, device)
+        neighbours_start = mean_neighbours(example.x, example.smoothing_length, device)
 
     def finish(example=example) -> float:
-        return _mean_neighbours(example.x, example.smoothing_length, device)
+        return mean_neighbours(example.x, example.smoothing_length, device)
 
-    return _Runner(
+    return Runner(
         example.step,
         substeps,
         reset,
@@ -180,12 +196,10 @@ def bench_peer(
     at which issue 8 quotes the example."""
     wp.init()
     try:
-        example, example_half, example_scaled = _example_classes()
+        example, example_half, example_scaled = example_classes()
     except ImportError as exc:
         print(f"peer: skipped, warp.examples.core.example_sph is not importable ({exc})")
         return []
-    from .solver import SimulationBlowUp
-
     h = 0.8  # the example's smoothing_length
     cases = [
         ("spacing h", example, h, h, (20.0, 80.0, 20.0)),
@@ -206,18 +220,18 @@ def bench_peer(
             theirs = _example_runner(example_cls, device, substeps)
             runners = [
                 theirs,
-                _simulation_runner(scene, device, substeps, warmup),
-                _simulation_runner(scene, device, substeps, warmup, theirs.initial_positions),
+                simulation_runner(scene, device, substeps, warmup),
+                simulation_runner(scene, device, substeps, warmup, theirs.initial_positions),
             ]
-            timings = _time_runners(runners, device, repeats)
+            timings = time_runners(runners, device, repeats)
         except SimulationBlowUp as exc:
-            rows += [_blow_up_row("peer", name, exc) for name in names]
+            rows += [blow_up_row("peer", name, exc) for name in names]
             continue
         finally:
             runners = theirs = None
-            _free()
+            free_memory()
         notes = [f"symplectic Euler; step() with {substeps} substeps/frame (its own: 40)"]
         notes += [f"Velocity Verlet; smoothing_ratio {h / spacing:g}"] * 2
         for name, timing, note in zip(names, timings, notes, strict=True):
-            rows.append(_solver_row("peer", name, timing, note, ratio=timing.ms / timings[0].ms))
+            rows.append(solver_row("peer", name, timing, note, ratio=timing.ms / timings[0].ms))
     return rows
