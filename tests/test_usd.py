@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdUtils
 
-from warp_erosion.usd import UsdCacheWriter, read_usd_frames, split_by_phase
+from warp_erosion.output import UsdCacheWriter, read_usd_frames, split_by_phase
 
 try:
     from pxr import UsdValidation
@@ -270,7 +270,7 @@ def _writer_process(path: Path, count: int, frames: int) -> subprocess.Popen:
     script = FRAME_SOURCE + textwrap.dedent(
         f"""
         import sys
-        from warp_erosion.usd import UsdCacheWriter
+        from warp_erosion.output import UsdCacheWriter
         inputs = [make_frame(frame, count={count}) for frame in range({frames})]
         writer = UsdCacheWriter({str(path)!r}, fps=24)
         print("ready", flush=True)

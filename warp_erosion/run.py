@@ -1,8 +1,10 @@
 """Command line: ``python -m warp_erosion.run [scene.toml] [--device ...] [--frames N] ...``.
 
-A thin shell over the Python API: load the scene, build a :class:`Simulation`, run it with a
-progress bar, write the frames, print a summary. Exit codes: 0 done, 2 bad input (one line,
-no traceback), 3 the simulation blew up, 130 interrupted (finished frames are kept).
+A thin shell over the Python API: load the scene, build a :class:`Simulation`, resume it if
+asked (:func:`warp_erosion.output.resume`), run it with the writers the scene asks for
+(:func:`warp_erosion.output.writers_for`) and a progress bar, print a summary. Exit codes: 0 done,
+2 bad input (one line, no traceback), 3 the simulation blew up, 130 interrupted (finished frames
+are kept).
 """
 
 from __future__ import annotations
@@ -62,13 +64,41 @@ def _print_plan(sim) -> None:
         f"dt = {sim.dt:.3g} s ({sim.steps_per_frame} steps/frame; bound {sim.dt_bound:.3g} s "
         f"from the {sim.dt_limit} limit), h = {sim.smoothing_length:g} m"
     )
-    for stage in ("setup", "step", "check"):
+    passes = sim.plan()
+    for stage in dict.fromkeys(p.stage for p in passes):  # in the order the plan reports them
         print(f"{stage}:")
-        for p in sim.plan():
+        for p in passes:
             if p.stage == stage:
                 mark = "run " if p.enabled else "skip"
                 kernel = f"in {p.kernel}" if p.fused else p.kernel
                 print(f"  [{mark}] {p.name:<22} {kernel:<26} {p.reason}")
+
+
+def _print_summary(sim, status: str, frames: int, wall: float, steps_run: int, files, out_dir) -> None:
+    from .model import SOLID
+
+    scene = sim.scene
+    print(f"{scene.name}: {status}")
+    print(
+        f"  particles   {sim.particle_count} ({scene.fluid_particle_count} fluid, "
+        f"{scene.solid_particle_count} solid at the start)"
+    )
+    if sim.features.erosion:
+        budget = sim.mass_budget()
+        solid0 = float(scene.particles.mass[scene.particles.phase == SOLID].astype(np.float64).sum())
+        eroded = max(0.0, 1.0 - budget.intact / max(solid0, 1e-30))
+        print(
+            f"  erosion     {100 * eroded:.2f}% of the solid mass eroded, {budget.detached} "
+            f"samples detached into the fluid"
+        )
+    print(f"  frames      {sim.frame} of {frames}, t = {sim.time:.4g} s")
+    print(f"  steps       {sim.step_count} (dt = {sim.dt:.3g} s)")
+    print(f"  wall time   {wall:.2f} s ({steps_run / max(wall, 1e-9):.0f} steps/s)")
+    print(f"  device      {sim.device} ({sim.device.name})")
+    print(
+        f"  output      {len(files)} files in {out_dir}"
+        + (f" ({files[0].name} … {files[-1].name})" if files else "")
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,73 +111,32 @@ def main(argv: list[str] | None = None) -> int:
     import warp as wp
 
     wp.config.log_level = wp.LOG_DEBUG if args.verbose else wp.LOG_WARNING
-    from .config import SceneError
+    from . import output
     from .device import resolve_device
-    from .mesh import MeshError
-    from .output import FrameRenderer, NpzFrameWriter, UsdFrameWriter, write_checkpoint
+    from .errors import InputError
     from .scene import load_scene
     from .solver import Simulation, SimulationBlowUp
 
     try:
         if args.frames is not None and args.frames <= 0:
-            raise SceneError(f"--frames {args.frames}: expected a positive integer")
+            raise InputError(f"--frames {args.frames}: expected a positive integer")
         device = resolve_device(args.device)
         scene = load_scene(args.scene, device=device)
-        if args.strict:
-            scene.config.simulation.strict = True
-        sim = Simulation(scene, device=device)
-    except (SceneError, MeshError) as exc:
+        # A run option, not a config edit: the checkpoint fingerprint is the same either way, so
+        # --resume works with or without it. Without the flag the scene's [simulation].strict holds.
+        sim = Simulation(scene, device=device, strict=True if args.strict else None)
+        if args.plan:
+            _print_plan(sim)
+            return 0
+        frames = args.frames if args.frames is not None else scene.config.simulation.frames
+        out_dir = Path(args.output or scene.config.output.directory) / scene.name
+        if args.resume:
+            output.resume(sim, out_dir)
+            log.info("resuming %s after frame %d (t = %.4g s)", scene.name, sim.frame, sim.time)
+        writers = output.writers_for(sim, out_dir, resume=args.resume)
+    except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-
-    if args.plan:
-        _print_plan(sim)
-        return 0
-
-    frames = args.frames if args.frames is not None else scene.config.simulation.frames
-    out_cfg = scene.config.output
-    out_dir = Path(args.output or out_cfg.directory) / scene.name
-    checkpoint_path = out_dir / "checkpoint.npz"
-    resumed = False
-    if args.resume:
-        if not checkpoint_path.is_file():
-            print(f"error: --resume: no checkpoint {checkpoint_path}; run without --resume", file=sys.stderr)
-            return 2
-        try:
-            with np.load(checkpoint_path) as data:
-                sim.restore(data)
-        except SceneError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        resumed = True
-        log.info("resuming %s after frame %d (t = %.4g s)", scene.name, sim.frame, sim.time)
-    writers = []
-    if out_cfg.state:
-        writers.append(NpzFrameWriter(out_dir / "frames"))
-    if out_cfg.usd:
-        try:
-            writers.append(UsdFrameWriter(out_dir / out_cfg.usd, sim, resume=resumed))
-        except (OSError, ValueError) as exc:
-            print(f"error: [output].usd: {exc}", file=sys.stderr)
-            return 2
-    render_cfg = scene.config.render
-    if render_cfg.images or render_cfg.animation:
-        writers.append(FrameRenderer(out_dir / "renders", sim, animation=render_cfg.animation))
-    extra_files = []
-    if out_cfg.ply:
-        from .sampling import write_ply
-
-        out_dir.mkdir(parents=True, exist_ok=True)
-        st = sim.state.numpy(("positions", "normals", "object_id", "phase"))
-        for k, obj in enumerate(scene.solids):  # by object id: the particle order may change
-            part = (st["object_id"] == k) & (st["phase"] == 1)
-            extra_files.append(
-                write_ply(out_dir / f"{obj.name}.ply", st["positions"][part], st["normals"][part])
-            )
-    if not resumed:
-        for w in writers:  # frame 0: the initial state
-            w.write(sim)
-        write_checkpoint(checkpoint_path, sim)
 
     from tqdm import tqdm
 
@@ -158,9 +147,6 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
 
     def on_frame(s) -> None:
-        for w in writers:
-            w.write(s)
-        write_checkpoint(checkpoint_path, s)  # after the frame's files: never ahead of them
         elapsed = time.perf_counter() - start
         bar.set_postfix_str(
             f"t={s.time:.3f}s {(s.step_count - first_step) / elapsed:.0f} steps/s "
@@ -176,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     status = "done"
     try:
-        sim.run(frames=max(0, frames - sim.frame), on_frame=on_frame)
+        sim.run(frames=max(0, frames - sim.frame), on_frame=on_frame, writers=writers)
     except SimulationBlowUp as exc:
         status, code = f"stopped: {exc}", 3
     except KeyboardInterrupt:
@@ -187,34 +173,14 @@ def main(argv: list[str] | None = None) -> int:
             ),
             130,
         )
+    except InputError as exc:  # a writer that could not write where the scene points it
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     finally:
         bar.close()
-        for w in writers:
-            w.close()
     wall = time.perf_counter() - start
-    files = sorted({f for w in writers for f in w.files}) + extra_files
-    print(f"{scene.name}: {status}")
-    print(
-        f"  particles   {sim.particle_count} ({scene.fluid_particle_count} fluid, "
-        f"{scene.solid_particle_count} solid at the start)"
-    )
-    if sim.has_erosion:
-        budget = sim.mass_budget()
-        solid0 = float(scene.particles.mass[scene.particles.phase == 1].astype(np.float64).sum())
-        eroded = max(0.0, 1.0 - budget.intact / max(solid0, 1e-30))
-        print(
-            f"  erosion     {100 * eroded:.2f}% of the solid mass eroded, {budget.detached} "
-            f"samples detached into the fluid"
-        )
-    print(f"  frames      {sim.frame} of {frames}, t = {sim.time:.4g} s")
-    print(f"  steps       {sim.step_count} (dt = {sim.dt:.3g} s)")
-    steps_run = sim.step_count - first_step
-    print(f"  wall time   {wall:.2f} s ({steps_run / max(wall, 1e-9):.0f} steps/s)")
-    print(f"  device      {sim.device} ({sim.device.name})")
-    print(
-        f"  output      {len(files)} files in {out_dir}"
-        + (f" ({files[0].name} … {files[-1].name})" if files else "")
-    )
+    files = sorted({f for w in writers for f in w.files})
+    _print_summary(sim, status, frames, wall, sim.step_count - first_step, files, out_dir)
     return code
 
 

@@ -29,7 +29,7 @@ already in place). Each frame layer also carries the stage metadata and is a val
 ``usdcat --flatten cache.usdc`` (``Usd.Stage.Flatten``) turns the cache into a single layer of plain
 time samples if a tool wants one.
 
-Measured (2-core development machine, usd-core 26.11; ``python -m warp_erosion.bench_usd``; frames of
+Measured (2-core development machine, usd-core 26.11; ``python -m warp_erosion.bench.usd``; frames of
 two groups with positions, velocities, ids and a scalar width, plus the extent and default colour the
 writer adds; "all fields" adds normals, density, pressure, phase and colours; median over 10 frames)::
 
@@ -89,76 +89,32 @@ import difflib
 import os
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, UsdGeom, Vt
 
-__all__ = ["UsdCacheWriter", "read_usd_frames", "split_by_phase"]
+from ..model import Phase
+from .usd_schema import EXTENT, FIELDS, REQUIRED_FIELDS, ROOT_PRIM, Field, as_numpy
+
+__all__ = ["UsdCacheWriter"]
 
 FileFormat = Literal["usdc", "usda"]
 
-_ROOT_PRIM = "World"
 _FRAME_DIGITS = 6
 # Colours a group gets when a frame brings none (linear RGB). Unknown group names get grey.
 _DEFAULT_GROUP_COLORS = {
-    "fluid": (0.12, 0.40, 0.85),
-    "solid": (0.55, 0.40, 0.26),
-    "inactive": (0.5, 0.5, 0.5),
+    Phase.FLUID.label: (0.12, 0.40, 0.85),
+    Phase.SOLID.label: (0.55, 0.40, 0.26),
+    Phase.INACTIVE.label: (0.5, 0.5, 0.5),
 }
 _FALLBACK_COLOR = (0.6, 0.6, 0.6)
-
-
-@dataclass(frozen=True)
-class _Field:
-    """How one entry of a group dict maps onto a ``UsdGeom.Points`` attribute."""
-
-    attribute: str
-    """USD attribute name on the Points prim."""
-    type_name: Any
-    """``Sdf.ValueTypeNames`` entry."""
-    vt_array: Any
-    """``Vt`` array class the values are converted to."""
-    dtype: Any
-    """numpy dtype written (input is converted to it)."""
-    components: int
-    """3 for vectors (shape (N, 3)), 1 for scalars (shape (N,))."""
-    interpolation: str | None
-    """Primvar interpolation metadata, or None where the schema fixes it."""
-    is_length: bool
-    """A length (or length per second): divided by metersPerUnit on write."""
-
-
-_T = Sdf.ValueTypeNames
-_FIELDS: dict[str, _Field] = {
-    # key: _Field(attribute, type_name, vt_array, dtype, components, interpolation, is_length)
-    "positions": _Field("points", _T.Point3fArray, Vt.Vec3fArray, np.float32, 3, None, True),
-    "velocities": _Field("velocities", _T.Vector3fArray, Vt.Vec3fArray, np.float32, 3, None, True),
-    "ids": _Field("ids", _T.Int64Array, Vt.Int64Array, np.int64, 1, None, False),
-    "widths": _Field("widths", _T.FloatArray, Vt.FloatArray, np.float32, 1, "vertex", True),
-    "normals": _Field("normals", _T.Normal3fArray, Vt.Vec3fArray, np.float32, 3, "vertex", False),
-    "density": _Field("primvars:density", _T.FloatArray, Vt.FloatArray, np.float32, 1, "vertex", False),
-    "pressure": _Field("primvars:pressure", _T.FloatArray, Vt.FloatArray, np.float32, 1, "vertex", False),
-    "phase": _Field("primvars:phase", _T.IntArray, Vt.IntArray, np.int32, 1, "vertex", False),
-    "colors": _Field("primvars:displayColor", _T.Color3fArray, Vt.Vec3fArray, np.float32, 3, "vertex", False),
-}
-_REQUIRED_FIELDS = ("positions", "velocities", "ids", "widths")
-_EXTENT = _Field("extent", _T.Float3Array, Vt.Vec3fArray, np.float32, 3, None, True)
-_FIELD_BY_ATTRIBUTE = {f.attribute: name for name, f in _FIELDS.items()}
 
 
 def _suggest(name: str, choices) -> str:
     close = difflib.get_close_matches(name, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-def _as_numpy(value: Any) -> np.ndarray:
-    # warp arrays (and torch tensors) expose .numpy(); a CUDA warp array cannot go through np.asarray.
-    if not isinstance(value, np.ndarray) and hasattr(value, "numpy"):
-        value = value.numpy()
-    return np.asarray(value)
 
 
 def _check_finite(array: np.ndarray, where: str) -> None:
@@ -186,7 +142,7 @@ def _atomic_export(layer: Sdf.Layer, path: Path, file_format: FileFormat) -> Non
 def _set_stage_metadata(
     layer: Sdf.Layer, *, fps: float, start: float, end: float, up_axis: str, meters_per_unit: float
 ) -> None:
-    layer.defaultPrim = _ROOT_PRIM
+    layer.defaultPrim = ROOT_PRIM
     layer.timeCodesPerSecond = fps
     layer.framesPerSecond = fps
     layer.startTimeCode = start
@@ -195,7 +151,7 @@ def _set_stage_metadata(
     layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, up_axis)
 
 
-def _declare_attribute(prim: Sdf.PrimSpec, field: _Field) -> Sdf.AttributeSpec:
+def _declare_attribute(prim: Sdf.PrimSpec, field: Field) -> Sdf.AttributeSpec:
     spec = prim.attributes.get(field.attribute)
     if spec is None:
         spec = Sdf.AttributeSpec(prim, field.attribute, field.type_name)
@@ -301,8 +257,8 @@ class UsdCacheWriter:
             up_axis=self.up_axis,
             meters_per_unit=self.meters_per_unit,
         )
-        self._root.documentation = "Particle cache written by warp_erosion.usd.UsdCacheWriter"
-        self._world = Sdf.PrimSpec(self._root.pseudoRoot, _ROOT_PRIM, Sdf.SpecifierDef, "Xform")
+        self._root.documentation = "Particle cache written by warp_erosion.output.UsdCacheWriter"
+        self._world = Sdf.PrimSpec(self._root.pseudoRoot, ROOT_PRIM, Sdf.SpecifierDef, "Xform")
         if resume_after is None:
             # The new, empty root goes first, so the old one never names frame layers that are gone.
             self._save_root()
@@ -338,8 +294,8 @@ class UsdCacheWriter:
         self._check_prim_name(name, "mesh")
         if name in self._fields_per_group or name in self._mesh_names:
             raise ValueError(f"mesh name {name!r} is already used by a particle group or a mesh")
-        vertices = np.ascontiguousarray(_as_numpy(vertices), dtype=np.float32)
-        faces = _as_numpy(faces)
+        vertices = np.ascontiguousarray(as_numpy(vertices), dtype=np.float32)
+        faces = as_numpy(faces)
         if vertices.ndim != 2 or vertices.shape[1] != 3:
             raise ValueError(f"mesh {name!r}: vertices must have shape (V, 3), got {vertices.shape}")
         if faces.ndim != 2 or faces.shape[1] < 3 or not np.issubdtype(faces.dtype, np.integer):
@@ -350,7 +306,7 @@ class UsdCacheWriter:
         vertices = vertices * self._length_scale
         matrix = None
         if transform is not None:
-            transform = np.asarray(_as_numpy(transform), dtype=np.float64)
+            transform = np.asarray(as_numpy(transform), dtype=np.float64)
             if transform.shape != (4, 4):
                 raise ValueError(f"mesh {name!r}: transform must be 4x4, got {transform.shape}")
             _check_finite(transform, f"mesh {name!r} transform")
@@ -361,11 +317,11 @@ class UsdCacheWriter:
 
         if self._static_layer is None:
             self._static_layer = Sdf.Layer.CreateAnonymous("static" + self._ext)
-            self._static_layer.defaultPrim = _ROOT_PRIM
-            Sdf.PrimSpec(self._static_layer.pseudoRoot, _ROOT_PRIM, Sdf.SpecifierOver)
+            self._static_layer.defaultPrim = ROOT_PRIM
+            Sdf.PrimSpec(self._static_layer.pseudoRoot, ROOT_PRIM, Sdf.SpecifierOver)
         layer = self._static_layer
         with Sdf.ChangeBlock():
-            mesh = Sdf.PrimSpec(layer.GetPrimAtPath(f"/{_ROOT_PRIM}"), name, Sdf.SpecifierDef, "Mesh")
+            mesh = Sdf.PrimSpec(layer.GetPrimAtPath(f"/{ROOT_PRIM}"), name, Sdf.SpecifierDef, "Mesh")
             vt_points = Vt.Vec3fArray.FromNumpy(vertices)
 
             def set_default(attribute, type_name, value, variability=Sdf.VariabilityVarying):
@@ -449,7 +405,7 @@ class UsdCacheWriter:
         for name, values in prepared.items():
             if len(values["positions"]) == 0:
                 for field in fields_per_group[name] - set(values):
-                    values[field] = _FIELDS[field].vt_array(0)
+                    values[field] = FIELDS[field].vt_array(0)
 
         frame_layer = self._build_frame_layer(frame, prepared)
         _atomic_export(frame_layer, self._frame_path(frame), self.file_format)
@@ -529,14 +485,14 @@ class UsdCacheWriter:
 
     def _prepare_group(self, group: str, fields: Mapping[str, Any]) -> dict[str, Any]:
         """Check one group's arrays and convert them to ``Vt`` arrays in stage units."""
-        unknown = [key for key in fields if key not in _FIELDS]
+        unknown = [key for key in fields if key not in FIELDS]
         if unknown:
             key = unknown[0]
             raise ValueError(
-                f"group {group!r}: unknown field {key!r}{_suggest(key, _FIELDS)}; "
-                f"expected some of {sorted(_FIELDS)}"
+                f"group {group!r}: unknown field {key!r}{_suggest(key, FIELDS)}; "
+                f"expected some of {sorted(FIELDS)}"
             )
-        arrays = {key: _as_numpy(value) for key, value in fields.items()}
+        arrays = {key: as_numpy(value) for key, value in fields.items()}
         positions = arrays.get("positions")
         if positions is not None and (positions.ndim != 2 or positions.shape[1] != 3):
             raise ValueError(
@@ -544,7 +500,7 @@ class UsdCacheWriter:
             )
         count = 0 if positions is None else len(positions)
         if count > 0:
-            missing = [key for key in _REQUIRED_FIELDS if key not in arrays]
+            missing = [key for key in REQUIRED_FIELDS if key not in arrays]
             if missing:
                 raise ValueError(f"group {group!r}: missing required fields {missing} for {count} particles")
         elif count == 0 and any(a.size for k, a in arrays.items() if not (k == "widths" and a.ndim == 0)):
@@ -555,7 +511,7 @@ class UsdCacheWriter:
 
         values: dict[str, Any] = {}
         for key, array in arrays.items():
-            field = _FIELDS[key]
+            field = FIELDS[key]
             where = f"group {group!r} field {key!r}"
             if key == "widths" and array.ndim == 0:
                 values[key] = self._constant_widths(group, count, array)
@@ -576,8 +532,8 @@ class UsdCacheWriter:
                 raise ValueError(f"{where}: widths are diameters and must be >= 0, got {array.min()}")
             values[key] = field.vt_array.FromNumpy(array)
 
-        for key in _REQUIRED_FIELDS:
-            values.setdefault(key, _FIELDS[key].vt_array(0))
+        for key in REQUIRED_FIELDS:
+            values.setdefault(key, FIELDS[key].vt_array(0))
         if "colors" not in values:
             values["colors"] = self._default_color_array(group, count)
         values["extent"] = UsdGeom.Points.ComputeExtent(values["positions"], values["widths"])
@@ -605,20 +561,20 @@ class UsdCacheWriter:
             meters_per_unit=self.meters_per_unit,
         )
         with Sdf.ChangeBlock():
-            world = Sdf.PrimSpec(layer.pseudoRoot, _ROOT_PRIM, Sdf.SpecifierDef, "Xform")
+            world = Sdf.PrimSpec(layer.pseudoRoot, ROOT_PRIM, Sdf.SpecifierDef, "Xform")
             for group, values in prepared.items():
                 prim = Sdf.PrimSpec(world, group, Sdf.SpecifierDef, "Points")
                 for key, value in values.items():
-                    spec = _declare_attribute(prim, _EXTENT if key == "extent" else _FIELDS[key])
+                    spec = _declare_attribute(prim, EXTENT if key == "extent" else FIELDS[key])
                     layer.SetTimeSample(spec.path, frame, value)
         return layer
 
     def _declare_groups(self) -> None:
         """Declare every group's attributes in the root (types, interpolation) and in the manifest."""
         with Sdf.ChangeBlock():
-            manifest_world = _child_prim(self._manifest.pseudoRoot, _ROOT_PRIM, Sdf.SpecifierOver)
+            manifest_world = _child_prim(self._manifest.pseudoRoot, ROOT_PRIM, Sdf.SpecifierOver)
             for group, keys in self._fields_per_group.items():
-                fields = [_EXTENT] + [_FIELDS[key] for key in _FIELDS if key in keys]
+                fields = [EXTENT] + [FIELDS[key] for key in FIELDS if key in keys]
                 prim = _child_prim(self._world, group, Sdf.SpecifierDef, "Points")
                 manifest_prim = _child_prim(manifest_world, group, Sdf.SpecifierOver)
                 for field in fields:
@@ -633,7 +589,7 @@ class UsdCacheWriter:
             "clips",
             {
                 "default": {
-                    "primPath": f"/{_ROOT_PRIM}",
+                    "primPath": f"/{ROOT_PRIM}",
                     "templateAssetPath": template,
                     "templateStartTime": float(self.start_frame),
                     "templateEndTime": float(last),
@@ -647,77 +603,3 @@ class UsdCacheWriter:
 
     def _save_root(self) -> None:
         _atomic_export(self._root, self.path, self.file_format)
-
-
-def split_by_phase(
-    fields: Mapping[str, Any],
-    phase: Any,
-    names: Mapping[int, str] | None = None,
-) -> dict[str, dict[str, np.ndarray]]:
-    """Split whole-simulation arrays into ``write_frame`` groups by particle phase.
-
-    Args:
-        fields: field name -> array over all particles (shape (P, ...)); a scalar (e.g. one width) is
-            passed to every group as it is.
-        phase: shape (P,), the phase per particle.
-        names: phase value -> group name; phases not listed (e.g. inactive) are dropped.
-            Default ``{0: "fluid", 1: "solid"}``.
-    """
-    names = {0: "fluid", 1: "solid"} if names is None else names
-    phase = _as_numpy(phase).reshape(-1)
-    arrays = {key: _as_numpy(value) for key, value in fields.items()}
-    groups = {}
-    for value, name in names.items():
-        mask = phase == value
-        groups[name] = {key: (a if a.ndim == 0 else a[mask]) for key, a in arrays.items()}
-    return groups
-
-
-def read_usd_frames(path: str | os.PathLike) -> dict[int | float, dict[str, dict[str, np.ndarray]]]:
-    """Read every time-sampled ``UsdGeom.Points`` prim of a stage back into numpy arrays.
-
-    Works on caches written by :class:`UsdCacheWriter` (value clips) and on single-layer caches alike.
-
-    Returns:
-        frame -> group (prim name) -> field -> array, with the field names ``write_frame`` takes
-        (``positions`` [m], ``velocities`` [m/s], ``widths`` [m], ``ids``, ``normals``, ``density``,
-        ``pressure``, ``phase``, ``colors``). Lengths are converted to metres with the stage's
-        metersPerUnit. A group without a value at a frame is left out of that frame; integral frame
-        numbers are ints.
-    """
-    path = str(path)
-    # A layer still in the registry (an earlier read) would be served stale: the writer replaces the
-    # root file after every frame.
-    layer = Sdf.Layer.Find(path)
-    if layer is not None:
-        layer.Reload(True)
-    stage = Usd.Stage.Open(path)
-    if stage is None:
-        raise OSError(f"USD could not open {path!r}")
-    meters = UsdGeom.GetStageMetersPerUnit(stage)
-    top = stage.GetDefaultPrim() or stage.GetPseudoRoot()
-    prims = [prim for prim in Usd.PrimRange(top) if prim.IsA(UsdGeom.Points)]
-    times = sorted({t for prim in prims for t in prim.GetAttribute("points").GetTimeSamples()})
-
-    frames: dict[int | float, dict[str, dict[str, np.ndarray]]] = {}
-    for time in times:
-        key = int(time) if float(time).is_integer() else time
-        frame = frames.setdefault(key, {})
-        for prim in prims:
-            group = {}
-            for attribute in prim.GetAttributes():
-                field = _FIELD_BY_ATTRIBUTE.get(attribute.GetName())
-                if field is None:
-                    continue
-                value = attribute.Get(time)
-                if value is None:
-                    continue
-                spec = _FIELDS[field]
-                array = np.array(value, dtype=spec.dtype)
-                array = array.reshape(-1, 3) if spec.components == 3 else array.reshape(-1)
-                if spec.is_length and meters != 1.0:
-                    array = array * np.float32(meters)
-                group[field] = array
-            if "positions" in group:
-                frame[prim.GetName()] = group
-    return frames

@@ -1,0 +1,63 @@
+"""Reading a USD point cache back into NumPy: the inverse of :class:`UsdCacheWriter`, field by field
+through the same table (:mod:`warp_erosion.output.usd_schema`)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom
+
+from .usd_schema import FIELD_BY_ATTRIBUTE, FIELDS
+
+__all__ = ["read_usd_frames"]
+
+
+def read_usd_frames(path: str | os.PathLike) -> dict[int | float, dict[str, dict[str, np.ndarray]]]:
+    """Read every time-sampled ``UsdGeom.Points`` prim of a stage back into numpy arrays.
+
+    Works on caches written by :class:`UsdCacheWriter` (value clips) and on single-layer caches alike.
+
+    Returns:
+        frame -> group (prim name) -> field -> array, with the field names ``write_frame`` takes
+        (``positions`` [m], ``velocities`` [m/s], ``widths`` [m], ``ids``, ``normals``, ``density``,
+        ``pressure``, ``phase``, ``colors``). Lengths are converted to metres with the stage's
+        metersPerUnit. A group without a value at a frame is left out of that frame; integral frame
+        numbers are ints.
+    """
+    path = str(path)
+    # A layer still in the registry (an earlier read) would be served stale: the writer replaces the
+    # root file after every frame.
+    layer = Sdf.Layer.Find(path)
+    if layer is not None:
+        layer.Reload(True)
+    stage = Usd.Stage.Open(path)
+    if stage is None:
+        raise OSError(f"USD could not open {path!r}")
+    meters = UsdGeom.GetStageMetersPerUnit(stage)
+    top = stage.GetDefaultPrim() or stage.GetPseudoRoot()
+    prims = [prim for prim in Usd.PrimRange(top) if prim.IsA(UsdGeom.Points)]
+    times = sorted({t for prim in prims for t in prim.GetAttribute("points").GetTimeSamples()})
+
+    frames: dict[int | float, dict[str, dict[str, np.ndarray]]] = {}
+    for time in times:
+        key = int(time) if float(time).is_integer() else time
+        frame = frames.setdefault(key, {})
+        for prim in prims:
+            group = {}
+            for attribute in prim.GetAttributes():
+                field = FIELD_BY_ATTRIBUTE.get(attribute.GetName())
+                if field is None:
+                    continue
+                value = attribute.Get(time)
+                if value is None:
+                    continue
+                spec = FIELDS[field]
+                array = np.array(value, dtype=spec.dtype)
+                array = array.reshape(-1, 3) if spec.components == 3 else array.reshape(-1)
+                if spec.is_length and meters != 1.0:
+                    array = array * np.float32(meters)
+                group[field] = array
+            if "positions" in group:
+                frame[prim.GetName()] = group
+    return frames
