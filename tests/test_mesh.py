@@ -15,7 +15,8 @@ def bunny() -> TriangleMesh:
 
 
 def test_bunny_matches_the_asset_shipped_with_warp(bunny):
-    # PHYSICS.md §1: 6102 vertices, 12200 triangles, watertight, volume 0.876.
+    # Warp's asset (warp.examples, bunny.usd, prim /root/bunny): 6102 vertices, 12200 triangles,
+    # watertight, volume 0.876.
     assert bunny.vertex_count == 6102
     assert bunny.face_count == 12200
     assert bunny.is_watertight

@@ -190,6 +190,21 @@ def test_cpu_and_cuda_agree(bunny):
     assert ((weight_cpu > 0) != (weight_gpu > 0)).mean() < 0.001
 
 
+def test_package_exposes_every_name_its_callers_use():
+    # The writers (output/images.py), bench_render and warp_erosion/__init__ reach these through
+    # `warp_erosion.render`; the package keeps the single-file module's names, __all__ included.
+    import warp_erosion.render as render
+
+    assert sorted(render.__all__) == sorted(
+        "Camera Image Light RenderSettings SplatRenderer color_by coverage_metrics default_lights "
+        "estimate_fluid_normals estimate_splat_radii fluid_surface_splats raycast_mesh render_splats "
+        "render_splats_with_weights save_animation save_png".split()
+    )
+    for name in (*render.__all__, "DEFAULT_SPLAT_COLOR", "PHASE_COLORS", "Vec3"):
+        assert getattr(render, name) is not None, name
+    assert render.PHASE_COLORS[int(phase.FLUID)] == (0.22, 0.5, 0.85)
+
+
 def test_import_and_empty_frame_build_and_launch_no_kernel():
     # A fresh interpreter, so other tests' kernels are not loaded yet: count wp.launch calls and
     # read the splat module's loaded executables (Module.execs, one per device once built).
@@ -233,7 +248,8 @@ def test_import_and_empty_frame_build_and_launch_no_kernel():
 @pytest.mark.parametrize("k", [1, 8, 16])
 def test_knn_radii_match_brute_force(k, device):
     rng = np.random.default_rng(5)
-    # Points at negative coordinates and a dense clump (PHYSICS.md §8 on hash-grid boundaries).
+    # Points at negative coordinates and a dense clump: wp.HashGrid cells once missed neighbours at
+    # negative coordinates (NVIDIA/warp #1256) and wrapped wrongly at the grid's lower bound (#283).
     points = np.concatenate([rng.uniform(-5.0, -3.0, (1200, 3)), rng.normal(-4.0, 0.01, (300, 3))])
     points = points.astype(np.float32)
     radii = estimate_splat_radii(points, k=k, scale=2.0, device=device)

@@ -359,7 +359,7 @@ def test_too_fine_a_lattice_is_refused_before_allocating(device, sphere):
 
 
 def test_bench_rows_report_the_documented_keys(device):
-    from warp_erosion.bench_sampling import bench_sampling
+    from warp_erosion.bench.sampling import bench_sampling
 
     rows = bench_sampling(device, sizes=(2_000,), repeats=1)
     timed = [row for row in rows if row["samples"] == 2_000]

@@ -1,7 +1,10 @@
 """The accuracy and stability studies (warp_erosion.study): metrics, and a fast subset of the
 runs with asserted bounds. The full studies are `python -m warp_erosion.study accuracy|stability`."""
 
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -119,3 +122,44 @@ def test_case_names_are_unique_and_feature_keys_are_looked_up_in_the_schema():
     assert len(names) == len(set(names))
     assert study.has_config_key("fluid.spacing") and study.has_config_key("simulation")
     assert not study.has_config_key("fluid.no_such_key") and not study.has_config_key("fluid.spacing.x")
+
+
+def test_help_exits_0_and_names_both_studies():
+    proc = subprocess.run(
+        [sys.executable, "-m", "warp_erosion.study", "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "accuracy" in proc.stdout and "stability" in proc.stdout and "--render" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["bogus"], "invalid choice: 'bogus'"),
+        (["accuracy", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+        (["accuracy", "--device", "gpu"], "device 'gpu'"),
+        (["accuracy", "--render", "{tmp}/missing.json"], "missing.json"),
+        (["stability", "--render", "{tmp}/not_json.json"], "not JSON"),
+        (
+            ["stability", "--render", "{tmp}/accuracy.json"],
+            "holds the 'accuracy' study; expected 'stability'",
+        ),
+        (["stability", "--render", "{tmp}/keys.json"], "expected the keys study, meta and results"),
+        (["stability", "--quick", "--json", "{tmp}/no/such/folder.json"], "does not exist"),
+    ],
+    ids=["study", "flag", "device", "missing", "not-json", "other-study", "keys", "json-folder"],
+)
+def test_a_bad_argument_ends_in_one_line_and_exit_2(argv, expected, tmp_path, capsys):
+    (tmp_path / "not_json.json").write_text("not json\n", encoding="utf-8")
+    (tmp_path / "accuracy.json").write_text(json.dumps({"study": "accuracy", "meta": {}, "results": {}}))
+    (tmp_path / "keys.json").write_text(json.dumps({"study": "stability"}))
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    try:
+        code = study.main(argv)
+    except SystemExit as exc:  # argparse's own errors leave through exit(2)
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2
+    lines = [line for line in err.splitlines() if not line.startswith("Warp CUDA warning")]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], err
+    assert "Traceback" not in err

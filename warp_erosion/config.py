@@ -59,8 +59,9 @@ class SimulationConfig:
     time_step: float | Literal["auto"] = param(
         "auto",
         'Integration time step, or "auto" for the largest step the stability limits allow '
-        "(acoustic, viscous, surface tension; ../design PHYSICS §3) times `cfl`. A fixed step is "
-        "rounded down so that a whole number of steps fits in one frame.",
+        "(`cfl` times the acoustic limit, and the force, viscous and surface-tension limits; "
+        "docs/physics.md §11). A fixed step is rounded down so that a whole number of steps fits "
+        "in one frame.",
         "s",
         gt=0,
     )

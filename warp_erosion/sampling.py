@@ -7,7 +7,7 @@ Two levels, one implementation:
   the simulation and the benchmark.
 - :func:`sample_surface` and :func:`sample_volume` are the same calls returning NumPy arrays.
 
-Triangle choice (PHYSICS.md §1): inverse-CDF sampling on the prefix sum of face areas. The prefix
+Triangle choice (docs/physics.md §1): inverse-CDF sampling on the prefix sum of face areas. The prefix
 sum is taken in float64 and divided by its last entry, so the last entry is exactly 1.0 and no
 probability is lost to float32 round-off; it is then stored as float32. A guide table (Chen & Asau
 1974) of 2^k >= F buckets narrows the ``wp.lower_bound`` search to about one face, with the same
@@ -51,7 +51,8 @@ SURFACE_METHODS: tuple[str, ...] = ("random", "blue_noise")
 
 # Weighted sample elimination (Yuksel 2015): candidates per output sample and the
 # weight-function parameters. The paper and its reference code (cyCodeBase cySampleElim.h) use
-# beta = 0.65; PHYSICS.md §1 lists 0.5. Both are accepted through ``blue_noise_beta``.
+# beta = 0.65, kept here; 0.5 is also quoted for it, and any beta is accepted through
+# ``blue_noise_beta``.
 BLUE_NOISE_CANDIDATE_FACTOR = 5
 BLUE_NOISE_ALPHA = 8.0
 BLUE_NOISE_BETA = 0.65
@@ -329,7 +330,7 @@ def sample_volume_points(mesh: TriangleMesh, spacing: float, *, device: wp.Devic
 
 
 def sample_volume(mesh: TriangleMesh, spacing: float, *, device: wp.DeviceLike = None) -> VolumeSamples:
-    """Fill a closed mesh with a cubic lattice of spacing ``spacing`` [m] (PHYSICS.md §1).
+    """Fill a closed mesh with a cubic lattice of spacing ``spacing`` [m] (docs/physics.md §1).
 
     Returns the nodes inside, with ``volume_estimate = count × spacing³`` next to the mesh's exact
     volume so the discretisation error can be read off.

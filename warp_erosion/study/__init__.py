@@ -3,8 +3,8 @@
     python -m warp_erosion.study accuracy [--device cpu|cuda|auto] [--quick] [--docs DIR]
     python -m warp_erosion.study stability [--device cpu|cuda|auto] [--quick] [--docs DIR]
 
-``accuracy`` runs three validation cases (../shared/design/PHYSICS.md §4) over a grid of settings
-and times each run:
+``accuracy`` runs three validation cases over a grid of settings and times each run (their report:
+docs/accuracy.md):
 
 - **dam break** (Martin & Moyce 1952): the surge front Z = x_front/a against T = t sqrt(2g/a),
   compared at every measured T of both series (MAE, RMSE and max error of Z);
@@ -28,13 +28,15 @@ import argparse
 import json
 import logging
 import sys
+import typing
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import warp as wp
 
-from ..config import SceneError
 from ..device import resolve_device
+from ..errors import InputError, one_line
 from .accuracy import (
     AccuracyPlan,
     accuracy_study,
@@ -58,9 +60,9 @@ from .metrics import (
 from .report import (
     ACCURACY_INTRO,
     STABILITY_INTRO,
-    _device_label,
     accuracy_findings,
     accuracy_markdown,
+    device_label,
     plot_accuracy,
     run_metadata,
     stability_markdown,
@@ -117,8 +119,16 @@ __all__ = [
 ]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors as one line (``error: ...``, exit 2) like every other bad input,
+    instead of the usage text followed by the message."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"error: {one_line(message)} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m warp_erosion.study", description=__doc__.splitlines()[0])
+    p = _Parser(prog="python -m warp_erosion.study", description=__doc__.splitlines()[0])
     p.add_argument("study", choices=("accuracy", "stability"))
     p.add_argument("--device", default="auto", help="cpu, cuda, cuda:N or auto (default: auto)")
     p.add_argument("--quick", action="store_true", help="fewer, coarser settings; no report unless --docs")
@@ -153,25 +163,50 @@ def _write_reports(study: str, results: Any, meta: dict[str, str], docs: Path | 
             print(f"wrote {docs / 'stability.md'}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    wp.config.quiet = True
-    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
-    docs = Path(args.docs) if args.docs is not None else (None if args.quick else Path("docs"))
-    if args.render is not None:
-        saved = json.loads(Path(args.render).read_text(encoding="utf-8"))
-        if saved["study"] != args.study:
-            print(f"error: {args.render} holds a {saved['study']} study, not {args.study}", file=sys.stderr)
-            return 2
-        _write_reports(args.study, saved["results"], saved["meta"], docs)
-        return 0
+def _read_saved(path: str, study: str) -> dict[str, Any]:
+    """The results a ``--json`` run saved, checked to be a ``study`` study."""
     try:
-        device = resolve_device(args.device)
-    except SceneError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        saved = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(
+            f"--render {path!r}: {exc.strerror or exc}; expected a file written by --json"
+        ) from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"--render {path!r}: not JSON ({exc}); expected a file written by --json") from None
+    if not isinstance(saved, dict) or not {"study", "meta", "results"} <= saved.keys():
+        raise InputError(f"--render {path!r}: expected the keys study, meta and results that --json writes")
+    if saved["study"] != study:
+        raise InputError(f"--render {path!r}: holds the {saved['study']!r} study; expected {study!r}")
+    return saved
+
+
+def _write(option: str, write: Callable[[], object]) -> None:
+    """Run ``write``; a file it cannot write (full disk, no permission) is an :class:`InputError`
+    naming ``option`` and the file, not a traceback."""
+    try:
+        write()
+    except OSError as exc:
+        raise InputError(f"{option}: cannot write {exc.filename or ''}: {exc.strerror or exc}") from None
+
+
+def _run(args: argparse.Namespace, docs: Path | None) -> int:
+    if args.render is not None:
+        saved = _read_saved(args.render, args.study)
+        try:
+            _write("--docs", lambda: _write_reports(args.study, saved["results"], saved["meta"], docs))
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise InputError(
+                f"--render {args.render!r}: its results lack {exc} or have another form than --json writes"
+            ) from None
+        return 0
+    # Checked before a study runs for minutes to hours, not when its results are written.
+    if docs is not None and docs.exists() and not docs.is_dir():
+        raise InputError(f"--docs {str(docs)!r}: is a file; expected a folder for the reports")
+    if args.json is not None and not Path(args.json).parent.is_dir():
+        raise InputError(f"--json {args.json!r}: the folder {Path(args.json).parent} does not exist")
+    device = resolve_device(args.device)
     command = " ".join(
-        ["python -m warp_erosion.study", args.study, f"--device {_device_label(device)}"]
+        ["python -m warp_erosion.study", args.study, f"--device {device_label(device)}"]
         + (["--quick"] if args.quick else [])
     )
     meta = run_metadata(device, command)
@@ -181,11 +216,26 @@ def main(argv: list[str] | None = None) -> int:
     else:
         results = stability_study(device, cheap_only=args.quick)
     if args.json is not None:
-        Path(args.json).write_text(
-            json.dumps({"study": args.study, "meta": meta, "results": results}, indent=1), encoding="utf-8"
-        )
-    _write_reports(args.study, results, meta, docs)
+        text = json.dumps({"study": args.study, "meta": meta, "results": results}, indent=1)
+        _write("--json", lambda: Path(args.json).write_text(text, encoding="utf-8"))
+    _write("--docs", lambda: _write_reports(args.study, results, meta, docs))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code: 0, or 2 after a one-line error (a bad
+    argument, a device that is not there, an unreadable ``--render`` file, a folder that cannot
+    be written)."""
+    args = _parser().parse_args(argv)
+    wp.config.log_level = wp.LOG_WARNING  # Warp 1.20 prints its start-up banner below this level
+    wp.config.quiet = True
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
+    docs = Path(args.docs) if args.docs is not None else (None if args.quick else Path("docs"))
+    try:
+        return _run(args, docs)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -11,7 +11,14 @@ import numpy as np
 
 from ..solver import Simulation, SimulationBlowUp
 from .metrics import compare_front, expected_tv_distance, load_martin_moyce, pareto_front, surge_front
-from .scenes import _dt_mode, _simulation, _sync, _warm_up, dam_break_scene, hydrostatic_scene
+from .scenes import (
+    dam_break_scene,
+    dt_mode,
+    hydrostatic_scene,
+    study_simulation,
+    sync_device,
+    warm_up_kernels,
+)
 
 RELAX_TIME_CONSTANT = 0.02
 """τ [s] of the kinetic damping v ← v exp(-Δt/τ) during a hydrostatic column's relaxation."""
@@ -35,7 +42,7 @@ def run_dam_break(
     """
     reference = load_martin_moyce() if reference is None else reference
     scene = dam_break_scene(spacing, cfl, eos)
-    sim = _simulation(scene, device)
+    sim = study_simulation(scene, device)
     cfg = sim.config
     block = cfg.fluid.block[0]
     a = block.upper[0] - block.lower[0]
@@ -48,7 +55,7 @@ def run_dam_break(
     x0 = sim.positions()
     t_sim, z_front, z_max = [0.0], [surge_front(x0, s, floor, back) / a], [float(x0[:, 0].max() - back) / a]
     dts, status = [sim.dt], "ok"
-    _sync(device)
+    sync_device(device)
     start = time.perf_counter()
     try:
         for _ in range(frames):
@@ -60,7 +67,7 @@ def run_dam_break(
             dts.append(sim.dt)
     except SimulationBlowUp as exc:
         status = f"blew up at step {exc.step}"
-    _sync(device)
+    sync_device(device)
     wall = time.perf_counter() - start
     t_arr = np.asarray(t_sim)
     errors = compare_front(t_arr, np.asarray(z_front), reference, z_limit)
@@ -75,7 +82,7 @@ def run_dam_break(
         "cfl": cfg.simulation.cfl,
         "particles": sim.particle_count,
         "dt": float(np.mean(dts)),
-        "dt_mode": _dt_mode(sim),
+        "dt_mode": dt_mode(sim),
         "dt_limit": sim.dt_limit,
         "steps": sim.step_count,
         "wall_s": wall,
@@ -128,7 +135,7 @@ def run_hydrostatic(
     cross-section); ``v_max`` the largest speed seen in the snapshots.
     """
     scene = hydrostatic_scene(spacing, cfl, eos, height=height, sound_speed=sound_speed)
-    sim = _simulation(scene, device)
+    sim = study_simulation(scene, device)
     cfg = sim.config
     x0 = sim.positions()
     top_count = int(np.count_nonzero(np.isclose(x0[:, 1], x0[:, 1].max())))
@@ -138,7 +145,7 @@ def run_hydrostatic(
     every = max(1, round(HYDROSTATIC_SNAPSHOT_INTERVAL * cfg.simulation.fps))
     status = "ok"
     dts, snapshots = [], []
-    _sync(device)
+    sync_device(device)
     start = time.perf_counter()
     try:
         for frame in range(relax_frames + free_frames):
@@ -155,7 +162,7 @@ def run_hydrostatic(
                 snapshots.append(_hydrostatic_errors(sim, top_count, spacing))
     except SimulationBlowUp as exc:
         status = f"blew up at step {exc.step}"
-    _sync(device)
+    sync_device(device)
     wall = time.perf_counter() - start
     row = {
         "case": "hydrostatic",
@@ -164,7 +171,7 @@ def run_hydrostatic(
         "cfl": cfg.simulation.cfl,
         "particles": sim.particle_count,
         "dt": float(np.mean(dts)) if dts else sim.dt,
-        "dt_mode": _dt_mode(sim),
+        "dt_mode": dt_mode(sim),
         "dt_limit": sim.dt_limit,
         "steps": sim.step_count,
         "wall_s": wall,
@@ -222,10 +229,10 @@ def run_sampling(
     sample_surface(sampler, min(count, 1000), seed=0, method=method, device=device)  # warm-up
     times, tvs = [], []
     for seed in range(1, repeats + 1):
-        _sync(device)
+        sync_device(device)
         start = time.perf_counter()
         samples = sample_surface(sampler, count, seed=seed, method=method, device=device)
-        _sync(device)
+        sync_device(device)
         times.append(time.perf_counter() - start)
         counts = np.bincount(samples.triangles, minlength=mesh.face_count) / count
         tvs.append(0.5 * float(np.abs(counts - p).sum()))
@@ -283,7 +290,7 @@ def accuracy_study(
     """Run every setting of ``plan`` on ``device``; rows per case, each with a ``pareto`` flag."""
     plan = AccuracyPlan() if plan is None else plan
     reference = load_martin_moyce()
-    _warm_up(device, plan.eos)
+    warm_up_kernels(device, plan.eos)
     results: dict[str, list[dict]] = {"dam_break": [], "hydrostatic": [], "sampling": []}
     dam_runs = [(s, c) for s in plan.dam_spacings for c in plan.dam_cfls] + list(plan.dam_extra)
     for eos in plan.eos:

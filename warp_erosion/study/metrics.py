@@ -11,7 +11,7 @@ import numpy as np
 
 from ..config import SceneConfig
 from ..model import FLUID
-from ..scene import poly6_lattice_sum
+from ..model.assembly import poly6_lattice_sum
 from ..solver import Simulation
 
 FRONT_PERCENTILE = 99.5
@@ -161,7 +161,7 @@ def expected_tv_distance(probabilities: np.ndarray, count: int) -> float:
 
 def spiky_gradient_moment(smoothing_ratio: float) -> float:
     """Σ_j V_j (x_j - x_i)_x ∂W_spiky/∂x_i over an infinite cubic lattice with the calibrated
-    particle volume V = 1/Σ W_poly6 (as :func:`~warp_erosion.scene.fluid_particle_mass`).
+    particle volume V = 1/Σ W_poly6 (as :func:`~warp_erosion.model.assembly.fluid_particle_mass`).
 
     An exact gradient gives 1. Below 1 the discrete pressure gradient of a linear pressure field
     is weaker than the field's gradient by this factor, so a column at rest needs a pressure
@@ -201,7 +201,7 @@ def internal_energy(density: np.ndarray, config: SceneConfig) -> np.ndarray:
     return np.where(rho > rho_zero, e, 0.0)
 
 
-def _fluid_energy(sim: Simulation) -> tuple[float, float, float]:
+def fluid_energy(sim: Simulation) -> tuple[float, float, float]:
     """(kinetic, gravitational potential above the domain floor, compressive internal) [J]."""
     phase = sim.state.phase.numpy()
     m = sim.state.mass.numpy()[phase == FLUID].astype(np.float64)

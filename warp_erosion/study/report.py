@@ -78,7 +78,7 @@ def _setting(row: dict) -> str:
 def run_metadata(device: str, command: str) -> dict[str, str]:
     """What a report section says about its run: device label and name, date, command."""
     return {
-        "label": _device_label(device),
+        "label": device_label(device),
         "device": device_description(device),
         "date": datetime.date.today().isoformat(),
         "command": command,
@@ -430,7 +430,8 @@ def _dt_range(row: dict) -> str:
     return text + (" (adaptive)" if row.get("dt_mode") == "adaptive" else "")
 
 
-def _device_label(device: str) -> str:
+def device_label(device: str) -> str:
+    """``"cuda"`` or ``"cpu"``: the report section a run on ``device`` writes (one per kind)."""
     return "cuda" if wp.get_device(device).is_cuda else "cpu"
 
 

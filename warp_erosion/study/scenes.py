@@ -21,11 +21,13 @@ HYDROSTATIC_FPS = 500.0
 """Output rate of the hydrostatic runs: the relaxation damps velocities once per frame."""
 
 
-def _deep_merge(base: dict, overrides: dict) -> dict:
+def deep_merge(base: dict, overrides: dict) -> dict:
+    """``base`` with ``overrides`` merged in, table by table, as a new dict: a case or a setting
+    changes a few keys of a scene and shares nothing with the base or the other cases."""
     out = copy.deepcopy(base)
     for key, value in overrides.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _deep_merge(out[key], value)
+            out[key] = deep_merge(out[key], value)
         else:
             out[key] = copy.deepcopy(value)
     return out
@@ -86,7 +88,7 @@ def dam_break_scene(
         simulation["cfl"] = cfl
     if time_step is not None:
         simulation["time_step"] = time_step
-    return _deep_merge(data, {"simulation": simulation, "fluid": fluid, "domain": {"upper": domain_upper}})
+    return deep_merge(data, {"simulation": simulation, "fluid": fluid, "domain": {"upper": domain_upper}})
 
 
 def hydrostatic_scene(
@@ -123,22 +125,25 @@ def hydrostatic_scene(
     }
 
 
-def _simulation(scene: dict, device: str) -> Simulation:
+def study_simulation(scene: dict, device: str) -> Simulation:
+    """A :class:`Simulation` of a scene dict (as :func:`dam_break_scene` builds) on ``device``."""
     return Simulation(Scene(load_scene_config(scene)), device=device)
 
 
-def _sync(device: str) -> None:
+def sync_device(device: str) -> None:
+    """Wait for ``device``: a wall time read before this would stop before a CUDA launch ends."""
     wp.synchronize_device(device)
 
 
-def _warm_up(device: str, eos_choices: Iterable[str]) -> None:
+def warm_up_kernels(device: str, eos_choices: Iterable[str]) -> None:
     """Compile/load every kernel the timed runs use, on a coarse copy of each scene."""
     for eos in eos_choices:
         for scene in (dam_break_scene(0.04, 0.5, eos), hydrostatic_scene(0.04, 0.5, eos)):
-            sim = _simulation(scene, device)
+            sim = study_simulation(scene, device)
             sim.advance_frame()
-    _sync(device)
+    sync_device(device)
 
 
-def _dt_mode(sim: Simulation) -> str:
+def dt_mode(sim: Simulation) -> str:
+    """``"adaptive"`` or ``"fixed"``: how a run chose its time step, for the report's dt column."""
     return "adaptive" if getattr(sim, "adaptive", False) else "fixed"

@@ -14,8 +14,8 @@ import numpy as np
 
 from ..config import SceneError
 from ..solver import Simulation, SimulationBlowUp
-from .metrics import _fluid_energy
-from .scenes import _deep_merge, _dt_mode, _simulation, has_config_key
+from .metrics import fluid_energy
+from .scenes import deep_merge, dt_mode, has_config_key, study_simulation
 
 STABLE = "stable"
 STOPPED = "stopped with a clear message"
@@ -55,7 +55,7 @@ class StabilityCase:
     """Scene keys (``"section.key"``) the case needs; without them it reports "not available"."""
 
     def scene(self) -> dict:
-        return _deep_merge(_STABILITY_BASE, self.overrides)
+        return deep_merge(_STABILITY_BASE, self.overrides)
 
 
 def _blocks(*blocks: dict) -> dict:
@@ -213,10 +213,10 @@ def run_stability_case(case: StabilityCase, device: str = "cpu") -> dict:
     try:
         scene = case.scene()
         requested = scene.get("simulation", {}).get("time_step", "auto")
-        sim = _simulation(scene, device)
+        sim = study_simulation(scene, device)
         row.update(particles=sim.particle_count, dt=sim.dt, dt_bound=sim.dt_bound)
         rho0 = sim.config.fluid.rest_density
-        e0 = sum(_fluid_energy(sim))
+        e0 = sum(fluid_energy(sim))
         scale = max(abs(e0), 1e-12)
         compression, gain = float(np.max(sim.density() / rho0 - 1.0, initial=0.0)), 0.0
         energy = e0
@@ -225,7 +225,7 @@ def run_stability_case(case: StabilityCase, device: str = "cpu") -> dict:
             sim.advance_frame()
             row["frames"] += 1
             compression = max(compression, float(np.max(sim.density() / rho0 - 1.0, initial=0.0)))
-            energy = sum(_fluid_energy(sim))
+            energy = sum(fluid_energy(sim))
             gain = max(gain, (energy - e0) / scale)
         row.update(density_error=compression, energy_change=(energy - e0) / scale, energy_gain=gain)
         row["finite"] = _state_finite(sim)
@@ -259,7 +259,7 @@ def run_stability_case(case: StabilityCase, device: str = "cpu") -> dict:
         row["wall_s"] = time.perf_counter() - start
     if sim is not None:
         row["steps"] = sim.step_count
-        row["dt_mode"] = _dt_mode(sim)
+        row["dt_mode"] = dt_mode(sim)
         if dts:
             row["dt_min"], row["dt_max"] = min(dts), max(dts)
     if math.isfinite(row["energy_gain"]) and row["energy_gain"] > ENERGY_GAIN_NOTE:

@@ -1,0 +1,360 @@
+"""Particle assembly: a validated scene configuration and its placed meshes made into the
+particles a simulation starts from.
+
+This is the model side of building a scene: it samples the meshes (``sampling.py``), finds each
+solid sample's depth below its surface and its outward normal (``kernels/solids.py``), removes fluid
+that overlaps a solid (a neighbour-grid proximity test, ``neighbours.py``) and gives every particle
+its mass. :class:`~warp_erosion.scene.Scene` reads the configuration and loads the meshes, then
+calls :func:`assemble_particles`; the schema side never touches a kernel.
+
+The order of the particles is part of the result (fluid blocks in file order, then solids in file
+order, each block in lattice or sampling order): ids, checkpoints and the state digests of the
+tests depend on it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from ..config import FluidBlock, FluidConfig, SceneConfig, SceneError, SolidConfig
+from ..kernels import neighbours as k_neighbours
+from ..kernels import solids as k_solids
+from ..mesh import MeshError, TriangleMesh
+from ..neighbours import NeighbourGrid
+from ..sampling import sample_surface, sample_volume
+from .state import FLUID, SOLID, ParticleSet
+
+__all__ = [
+    "MAX_PARTICLES",
+    "AssembledParticles",
+    "PlacedMesh",
+    "SolidObject",
+    "assemble_particles",
+    "check_particle_count",
+    "fluid_particle_mass",
+    "fluid_particles",
+    "lattice_in_block",
+    "poly6_lattice_sum",
+    "solid_particles",
+]
+
+log = logging.getLogger(__name__)
+
+MAX_PARTICLES = 20_000_000
+"""Most particles (or solid samples) one block or object may produce: 1.6e7 particles ran on an
+H100 at ~185 B each; beyond this a scene is refused before anything is allocated."""
+
+
+@dataclass(frozen=True)
+class PlacedMesh:
+    """A mesh of the scene file, loaded and placed (scaled, rotated, translated) in world metres.
+
+    Attributes:
+        mesh: the placed :class:`~warp_erosion.mesh.TriangleMesh`.
+        label: the scene file's ``mesh`` value, quoted as error messages show it, so that a
+            sampling error names the value the user wrote rather than a resolved path.
+    """
+
+    mesh: TriangleMesh
+    label: str
+
+
+@dataclass
+class SolidObject:
+    """One ``[[solid]]`` object after sampling.
+
+    Attributes:
+        name: its label in outputs. ``config``: its :class:`SolidConfig`.
+        mesh: the placed :class:`TriangleMesh` (world coordinates, metres).
+        first, count: its samples are particles ``first … first + count - 1`` of the scene.
+        sample_volume: [m³] volume each sample stands for; ``sample_mass`` [kg] the mass it
+            carries into the fluid when it erodes.
+    """
+
+    name: str
+    config: SolidConfig
+    mesh: TriangleMesh
+    first: int
+    count: int
+    sample_volume: float
+    sample_mass: float
+
+    @property
+    def erodible(self) -> bool:
+        return self.config.erosion_rate > 0.0
+
+
+@dataclass
+class AssembledParticles:
+    """What :func:`assemble_particles` builds.
+
+    Attributes:
+        particles: every particle, fluid first, then the solids' samples.
+        solids: one :class:`SolidObject` per ``[[solid]]``, numbered into ``particles``.
+        fluid_mass: [kg] the mass of one fluid particle (:func:`fluid_particle_mass`).
+    """
+
+    particles: ParticleSet
+    solids: list[SolidObject]
+    fluid_mass: float
+
+
+def poly6_lattice_sum(spacing: float, h: float) -> float:
+    """Σ_j W_poly6(|x_j|) over an infinite cubic lattice of ``spacing``, origin included, in
+    float64. ``spacing³`` times this is the lattice's Σ V W, which should be ≈ 1."""
+    n = int(math.ceil(h / spacing))
+    k = np.arange(-n, n + 1, dtype=np.float64) * spacing
+    gx, gy, gz = np.meshgrid(k, k, k, indexing="ij")
+    r2 = (gx * gx + gy * gy + gz * gz).ravel()
+    r2 = r2[r2 < h * h]
+    return float(np.sum(315.0 / (64.0 * math.pi * h**9) * (h * h - r2) ** 3))
+
+
+def fluid_particle_mass(fluid: FluidConfig) -> float:
+    """Mass [kg] of one fluid particle: the mass that makes an interior lattice particle's SPH
+    density exactly ρ0, ``m = ρ0 / Σ_j W(r_j)``. The lattice sum Σ V W is 1.062, 0.949, 1.010,
+    1.002 at h/spacing = 1.2, 1.5, 2, 3; using ρ0·spacing³ instead would start the fluid off its
+    rest density by that much, so a fluid at rest would compress or expand (docs/physics.md §3)."""
+    return fluid.rest_density / poly6_lattice_sum(fluid.spacing, fluid.smoothing_length)
+
+
+def check_particle_count(count: float, where: str, what: str) -> None:
+    """Refuse a block or object that would produce more than :data:`MAX_PARTICLES`, before
+    anything of that size is allocated."""
+    if not count <= MAX_PARTICLES:  # also catches inf and NaN
+        raise SceneError(
+            f"{where}: {what} would give ~{count:.3g} particles, more than the limit of "
+            f"{MAX_PARTICLES:.3g}; use a larger spacing or a smaller region"
+        )
+
+
+def lattice_in_block(
+    block: FluidBlock, spacing: float, device=None, where: str = "", mesh: PlacedMesh | None = None
+) -> np.ndarray:
+    """Points of a cubic lattice of ``spacing`` filling the block, half a spacing from its faces
+    for a box, centred on the centre for a sphere, the inside of ``mesh`` (the block's placed
+    mesh, needed for ``shape = "mesh"``) for a mesh. Shape (N, 3), float64."""
+    if block.shape == "mesh":
+        if mesh is None:
+            raise ValueError(f"{where}: a mesh block needs its placed mesh")
+        extent = np.ptp(mesh.mesh.bounds, axis=0)
+        check_particle_count(float(np.prod(np.ceil(extent / spacing) + 1)), where, "filling the mesh")
+        try:
+            return sample_volume(mesh.mesh, spacing, device=device).points.astype(np.float64)
+        except (MeshError, ValueError) as exc:
+            raise SceneError(f"{where}.mesh = {mesh.label}: {exc}") from None
+    if block.shape == "box":
+        lower = np.asarray(block.lower, np.float64)
+        upper = np.asarray(block.upper, np.float64)
+        with np.errstate(all="ignore"):
+            estimate = np.floor((upper - lower) / spacing + 1e-6)
+        check_particle_count(float(np.prod(np.maximum(estimate, 0.0))), where, "the box")
+        counts = np.maximum(estimate.astype(int), 0)
+        axes = [lower[a] + (np.arange(counts[a]) + 0.5) * spacing for a in range(3)]
+        grid = np.meshgrid(*axes, indexing="ij")
+        return np.stack([g.ravel() for g in grid], axis=1)
+    center = np.asarray(block.center, np.float64)
+    check_particle_count(4.19 * (block.radius / spacing) ** 3, where, "the sphere")
+    n = int(math.floor(block.radius / spacing))
+    k = np.arange(-n, n + 1) * spacing
+    grid = np.stack([g.ravel() for g in np.meshgrid(k, k, k, indexing="ij")], axis=1)
+    inside = np.sum(grid * grid, axis=1) <= block.radius**2 + 1e-12
+    return grid[inside] + center
+
+
+def _clear_of_walls(pts: np.ndarray, config: SceneConfig, where: str) -> np.ndarray:
+    """Drop particles closer than half a spacing to a wall.
+
+    A wall mirrors each particle (ghost particles, kernels/boundary.py); one closer than half a
+    spacing meets its own ghost nearer than any lattice neighbour, reads a spurious density and
+    is blown off the wall (measured: a mesh-filled bunny sitting 6 mm above the floor sprayed
+    its bottom layer across the box). Box blocks start exactly half a spacing in and keep all.
+    """
+    walls = config.domain.walls
+    if walls == "none" or len(pts) == 0:
+        return pts
+    gap = 0.5 * config.fluid.spacing * (1.0 - 1e-6)
+    lower, upper = np.asarray(config.domain.lower), np.asarray(config.domain.upper)
+    if walls == "floor":
+        near = pts[:, 1] - lower[1] < gap
+    else:
+        near = np.any((pts - lower < gap) | (upper - pts < gap), axis=1)
+    if near.any():
+        log.info("%s: dropped %d particles closer than half a spacing to a wall", where, int(near.sum()))
+    return pts[~near]
+
+
+def fluid_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], device=None) -> ParticleSet:
+    """The fluid particles of every ``[[fluid.block]]``, checked to lie inside the domain.
+    ``meshes`` holds the placed mesh of each mesh block under its key (``"[fluid.block][k]"``)."""
+    fluid = config.fluid
+    lower = np.asarray(config.domain.lower)
+    upper = np.asarray(config.domain.upper)
+    parts = []
+    for k, block in enumerate(fluid.block):
+        where = f"[fluid.block][{k}]"
+        pts = lattice_in_block(block, fluid.spacing, device, where, meshes.get(where))
+        if len(pts) == 0:
+            if block.shape == "sphere":
+                size = f"radius {block.radius} m"
+            elif block.shape == "box":
+                size = f"size {list(np.subtract(block.upper, block.lower))} m"
+            else:
+                size = f"mesh {block.mesh!r} at scale {block.scale}"
+            raise SceneError(
+                f"{where}: the {block.shape} ({size}) holds no particle at [fluid].spacing = "
+                f"{fluid.spacing} m; make it larger or the spacing smaller"
+            )
+        outside = np.any((pts < lower) | (pts > upper), axis=1)
+        if config.domain.walls != "none" and outside.any():
+            bad = pts[np.argmax(outside)]
+            raise SceneError(
+                f"{where}: {int(outside.sum())} of its {len(pts)} particles lie outside the domain "
+                f"[{list(config.domain.lower)}, {list(config.domain.upper)}] (e.g. at "
+                f"{np.round(bad, 4).tolist()}); move the block or enlarge [domain]"
+            )
+        pts = _clear_of_walls(pts, config, where)
+        n = len(pts)
+        mass = fluid_particle_mass(fluid)
+        parts.append(ParticleSet(pts, np.tile(block.velocity, (n, 1)), np.full(n, mass), np.full(n, FLUID)))
+    return ParticleSet.concatenate(parts)
+
+
+def _solid_samples(
+    solid: SolidConfig, where: str, placed: PlacedMesh, fluid: FluidConfig, device
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Sample one placed solid: (points, normals, depth, sample volume)."""
+    mesh = placed.mesh
+    spacing = solid.spacing or fluid.spacing
+    with np.errstate(all="ignore"):
+        if solid.sampling == "volume":
+            estimate = float(np.prod(np.ceil(np.ptp(mesh.bounds, axis=0) / spacing) + 1))
+        else:
+            estimate = mesh.area / spacing**2
+    check_particle_count(estimate, where, f"sampling its {solid.sampling} at spacing {spacing:g} m")
+    try:
+        if solid.sampling == "volume":
+            samples = sample_volume(mesh, spacing, device=device)
+            points = samples.points
+            volume = spacing**3
+        else:
+            surface = sample_surface(mesh, spacing=spacing, seed=solid.seed, device=device)
+            points = surface.points
+            volume = mesh.area / max(1, len(points)) * spacing
+    except (MeshError, ValueError) as exc:
+        raise SceneError(f"{where}: cannot sample {solid.sampling} of {placed.label}: {exc}") from None
+    if len(points) == 0:
+        raise SceneError(
+            f"{where}: sampling the {solid.sampling} of {placed.label} at spacing "
+            f"{spacing} m gave no sample; use a smaller spacing or a larger scale"
+        )
+    wmesh = wp.Mesh(
+        points=wp.array(mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+        indices=wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+    )
+    pts = wp.array(np.asarray(points, np.float32), dtype=wp.vec3, device=device)
+    depth = wp.zeros(len(points), dtype=float, device=device)
+    normals = wp.zeros(len(points), dtype=wp.vec3, device=device)
+    wp.launch(
+        k_solids.closest_surface,
+        len(points),
+        [wmesh.id, pts, float(2.0 * mesh.bounding_box_diagonal + spacing), depth, normals],
+        device=device,
+    )
+    return np.asarray(points), normals.numpy(), depth.numpy(), volume
+
+
+def solid_particles(
+    config: SceneConfig, meshes: dict[str, PlacedMesh], fluid_mass: float, first: int, device=None
+) -> tuple[ParticleSet, list[SolidObject]]:
+    """Sample every ``[[solid]]`` (its placed mesh under ``"[solid][k]"`` in ``meshes``) into
+    solid particles, numbered from ``first``."""
+    device = wp.get_device(device)
+    lower = np.asarray(config.domain.lower)
+    upper = np.asarray(config.domain.upper)
+    parts, objects = [], []
+    for k, solid in enumerate(config.solid):
+        where = f"[solid][{k}]"
+        placed = meshes[where]
+        points, normals, depth, volume = _solid_samples(solid, where, placed, config.fluid, device)
+        if config.domain.walls != "none":
+            outside = np.any((points < lower) | (points > upper), axis=1)
+            if outside.any():
+                raise SceneError(
+                    f"{where}: {int(outside.sum())} of its {len(points)} samples lie outside the "
+                    f"domain (the placed mesh spans {np.round(placed.mesh.bounds, 3).tolist()}); "
+                    f"adjust its scale/translation or enlarge [domain]"
+                )
+        n = len(points)
+        # A sample stands for `volume` of material; eroded, it is as much fluid.
+        mass = fluid_mass * volume / config.fluid.spacing**3
+        objects.append(SolidObject(solid.label, solid, placed.mesh, first, n, volume, mass))
+        first += n
+        parts.append(
+            ParticleSet(
+                points,
+                np.zeros((n, 3)),
+                np.full(n, mass),
+                np.full(n, SOLID),
+                normals=normals,
+                object_id=np.full(n, k),
+                critical_stress=solid.critical_stress + solid.hardening * depth,
+                depth=depth,
+            )
+        )
+    return ParticleSet.concatenate(parts), objects
+
+
+def _remove_fluid_in_solids(
+    fluid: ParticleSet, solids: list[SolidObject], solid_points: np.ndarray, spacing: float, device
+) -> ParticleSet:
+    """Drop fluid particles inside a solid mesh or closer than 0.9 spacing to a solid sample."""
+    if len(fluid) == 0 or len(solid_points) == 0:
+        return fluid
+    x = wp.array(fluid.positions, dtype=wp.vec3, device=device)
+    keep = np.ones(len(fluid), bool)
+    flag = wp.zeros(len(fluid), dtype=wp.int32, device=device)
+    for obj in solids:
+        wmesh = wp.Mesh(
+            points=wp.array(obj.mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+            indices=wp.array(obj.mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+            support_winding_number=True,
+        )
+        wp.launch(
+            k_solids.flag_inside_mesh,
+            len(fluid),
+            [wmesh.id, x, float(2.0 * obj.mesh.bounding_box_diagonal), flag],
+            device=device,
+        )
+        keep &= flag.numpy() == 0
+    radius = 0.9 * spacing
+    grid = NeighbourGrid.around(solid_points, radius, device)
+    others = wp.array(solid_points.astype(np.float32), dtype=wp.vec3, device=device)
+    wp.launch(k_neighbours.mark_near, len(fluid), [grid.grid, radius, others, x, flag], device=device)
+    keep &= flag.numpy() == 0
+    if not keep.all():
+        log.info("removed %d fluid particles that overlapped solids", int((~keep).sum()))
+    return fluid.select(keep)
+
+
+def assemble_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], device=None) -> AssembledParticles:
+    """The initial particles of a validated ``config``: the fluid blocks, minus what overlaps a
+    solid, then every solid's samples. ``meshes`` holds the placed mesh of every mesh block and
+    every solid under its key (``"[fluid.block][k]"``, ``"[solid][k]"``); ``device`` runs the
+    sampling and the proximity tests."""
+    fluid = fluid_particles(config, meshes, device)
+    fluid_mass = fluid_particle_mass(config.fluid)
+    solids, objects = solid_particles(config, meshes, fluid_mass, 0, device)
+    fluid = _remove_fluid_in_solids(fluid, objects, solids.positions, config.fluid.spacing, device)
+    if len(fluid) == 0:
+        raise SceneError(
+            "[fluid.block]: the scene holds no fluid particle (the blocks lie inside the solids)"
+        )
+    for obj in objects:  # fluid first, then solids
+        obj.first += len(fluid)
+    return AssembledParticles(ParticleSet.concatenate([fluid, solids]), objects, fluid_mass)
