@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 import warp_erosion as we
-from warp_erosion.usd import split_by_phase
+from warp_erosion.output import split_by_phase
 
 wp.config.log_level = wp.LOG_WARNING  # no "module loaded" lines
 out_dir = Path(os.environ.get("WARP_EROSION_EXAMPLE_OUT") or tempfile.mkdtemp(prefix="warp_erosion_"))

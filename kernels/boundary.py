@@ -24,9 +24,14 @@ integrate.py) stay as a backstop so that no particle
 ever leaves the box.
 """
 
+import functools
+from typing import Any
+
 import warp as wp
 
-from .neighbours import CellGrid, cell_query, query_row
+from .fields import State
+from .model import Model
+from .neighbours import CellGrid, grid_loop
 from .phase import SOLID
 from .smoothing import w_poly6
 
@@ -84,21 +89,39 @@ def reflect_velocity(v: wp.vec3, mask: int) -> wp.vec3:
     return g
 
 
+@functools.cache
+def wall_image_loop(term):
+    """``loop(x_j, mask, planes, first, end, data, query, acc) -> acc``: ``acc = term(data,
+    query, image, m, acc)`` for each combination ``m`` in ``first … end-1`` of the walls in
+    ``mask`` (bit a: the wall normal to axis a), ``image`` the reflection of ``x_j`` across
+    them (m = 0 is x_j itself). ``end`` = 1 skips the loop, 8 covers edges and corners."""
+
+    @wp.func
+    def loop(x_j: wp.vec3, mask: int, planes: wp.vec3, first: int, end: int, data: Any, query: Any, acc: Any):
+        total = acc
+        for m in range(first, end):
+            if (m & mask) == m:
+                total = wp.static(term)(data, query, reflect_position(x_j, m, planes), m, total)
+        return total
+
+    return loop
+
+
+@wp.struct
+class SolidQuery:
+    x: wp.vec3
+    h: float
+
+
+@wp.func
+def solid_kernel_sum(state: State, query: SolidQuery, j: int, s: float) -> float:
+    if state.phase[j] == SOLID:
+        return s + w_poly6(wp.length_sq(query.x - state.positions[j]), query.h)
+    return s
+
+
 @wp.kernel
-def compute_boundary_mass(
-    # Model:
-    grid: CellGrid,
-    smoothing_length: float,
-    rest_density: float,
-    akinci: wp.array(dtype=wp.int32),  # per object: 1 for a single sampled layer, 0 for a volume
-    mass: wp.array(dtype=float),
-    # State in:
-    positions_in: wp.array(dtype=wp.vec3),
-    phase_in: wp.array(dtype=wp.int32),
-    object_id_in: wp.array(dtype=wp.int32),
-    # State out:
-    boundary_mass_out: wp.array(dtype=float),
-):
+def compute_boundary_mass(model: Model, grid: CellGrid, state: State):
     """Boundary mass Ψ_b that each solid sample lends the fluid's density and pressure.
 
     A single layer of surface samples (``akinci = 1``) uses Akinci et al. 2012:
@@ -110,21 +133,14 @@ def compute_boundary_mass(
     the fluid lattice they replace, ``Ψ_b = m_b``: the solid is frozen fluid.
     """
     i = grid.order[wp.tid()]
-    if phase_in[i] != SOLID:
-        boundary_mass_out[i] = 0.0
+    if state.phase[i] != SOLID:
+        state.boundary_mass[i] = 0.0
         return
-    if akinci[object_id_in[i]] == 0:
-        boundary_mass_out[i] = mass[i]
+    if model.akinci[state.object_id[i]] == 0:
+        state.boundary_mass[i] = state.mass[i]
         return
-    x = positions_in[i]
-    h = smoothing_length
-    s = float(0.0)
-    q = cell_query(grid, x, h)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                j = grid.order[k]
-                if phase_in[j] == SOLID:
-                    s += w_poly6(wp.length_sq(x - positions_in[j]), h)
-    boundary_mass_out[i] = rest_density / s
+    q = SolidQuery()
+    q.x = state.positions[i]
+    q.h = model.smoothing_length
+    s = wp.static(grid_loop(solid_kernel_sum))(grid, q.x, q.h, state, q, float(0.0))
+    state.boundary_mass[i] = model.rest_density / s

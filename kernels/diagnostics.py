@@ -3,6 +3,7 @@ non-finite values."""
 
 import warp as wp
 
+from .fields import State
 from .phase import FLUID
 
 wp.set_module_options({"enable_backward": False})
@@ -24,12 +25,8 @@ def check_block_dim(device: wp.Device) -> int:
 @wp.kernel
 def check_fluid_state(
     count: int,
-    # State in:
-    phase_in: wp.array(dtype=wp.int32),
-    positions_in: wp.array(dtype=wp.vec3),
-    velocities_in: wp.array(dtype=wp.vec3),
-    accelerations_in: wp.array(dtype=wp.vec3),
-    density_in: wp.array(dtype=float),
+    # In: phase, positions, velocities, accelerations, density.
+    state: State,
     # Out: [0] max speed, [1] max |acceleration| of the finite particles (atomic maxima).
     extremes_out: wp.array(dtype=float),
     # Out: [0] number of particles with a non-finite value (added to).
@@ -43,11 +40,11 @@ def check_fluid_state(
     accel = float(0.0)
     bad = int(0)
     if i < count:
-        if phase_in[i] == FLUID:
-            v = wp.length(velocities_in[i])
-            a = wp.length(accelerations_in[i])
-            size = wp.length(positions_in[i])
-            if wp.isfinite(v) and wp.isfinite(size) and wp.isfinite(density_in[i]) and wp.isfinite(a):
+        if state.phase[i] == FLUID:
+            v = wp.length(state.velocities[i])
+            a = wp.length(state.accelerations[i])
+            size = wp.length(state.positions[i])
+            if wp.isfinite(v) and wp.isfinite(size) and wp.isfinite(state.density[i]) and wp.isfinite(a):
                 speed = v
                 accel = a
             else:

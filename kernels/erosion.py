@@ -1,4 +1,4 @@
-"""Erosion of solid samples by the fluid (PHYSICS.md §5; not implemented in the seed paper).
+"""Erosion of solid samples by the fluid (docs/physics.md §10; not implemented in the seed paper).
 
 Excess-shear-stress law: each solid sample b keeps the fraction ``remaining_b`` of its material.
 The fluid's velocity near b, ``v̄_b = Σ_i V_i v_i W(r_bi)`` (V_i = m_i/ρ_i, fluid neighbours
@@ -15,105 +15,88 @@ particle, keeping its mass, and moves off with the local fluid velocity (the She
 
 import warp as wp
 
-from .neighbours import CellGrid, cell_query, query_row
+from .fields import State
+from .model import Model
+from .neighbours import CellGrid, grid_loop
 from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
 wp.set_module_options({"enable_backward": False})
 
 
+@wp.struct
+class SampleQuery:
+    x: wp.vec3
+    h: float
+
+
+@wp.func
+def fluid_velocity_term(state: State, q: SampleQuery, i: int, acc: wp.vec4) -> wp.vec4:
+    """A fluid neighbour's V_i W v_i (xyz) and V_i W (w) at a solid sample."""
+    r2 = wp.length_sq(q.x - state.positions[i])
+    if r2 < q.h * q.h and state.phase[i] == FLUID:  # distance first: most candidates are beyond h
+        w = state.mass[i] / state.density[i] * w_poly6(r2, q.h)
+        v = wp.vec3(acc[0], acc[1], acc[2]) + w * state.velocities[i]
+        return wp.vec4(v[0], v[1], v[2], acc[3] + w)
+    return acc
+
+
 @wp.kernel
-def erode_solid_samples(
-    # Model:
-    grid: CellGrid,
-    smoothing_length: float,
-    dt: float,
-    viscosity: float,
-    erosion_rate: wp.array(dtype=float),  # per object [1/(Pa·s)]
-    critical_stress: wp.array(dtype=float),  # per sample [Pa]
-    mass: wp.array(dtype=float),
-    # State in:
-    positions_in: wp.array(dtype=wp.vec3),
-    velocities_in: wp.array(dtype=wp.vec3),
-    phase_in: wp.array(dtype=wp.int32),
-    density_in: wp.array(dtype=float),
-    normals_in: wp.array(dtype=wp.vec3),
-    object_id_in: wp.array(dtype=wp.int32),
-    exposed_in: wp.array(dtype=wp.int32),
-    # State in/out:
-    remaining: wp.array(dtype=float),
-    # Out:
-    shear_stress_out: wp.array(dtype=float),
-    fluid_velocity_out: wp.array(dtype=wp.vec3),
-):
+def erode_solid_samples(model: Model, grid: CellGrid, dt: float, state: State):
+    """Applies the erosion law over ``dt`` to the exposed samples of erodible objects; records
+    τ (``shear_stress``) and the Shepard fluid velocity (``fluid_velocity``)."""
     b = grid.order[wp.tid()]
-    if phase_in[b] != SOLID or exposed_in[b] == 0:
+    if state.phase[b] != SOLID or state.exposed[b] == 0:
         return
-    rate = erosion_rate[object_id_in[b]]
+    rate = model.erosion_rate[state.object_id[b]]
     if rate <= 0.0:
         return
-    h = smoothing_length
-    x = positions_in[b]
-    v_sum = wp.vec3(0.0)
-    w_sum = float(0.0)
-    q = cell_query(grid, x, h)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                i = grid.order[k]
-                r2 = wp.length_sq(x - positions_in[i])
-                if r2 < h * h and phase_in[i] == FLUID:  # distance first: most candidates are beyond h
-                    w = mass[i] / density_in[i] * w_poly6(r2, h)
-                    v_sum += w * velocities_in[i]
-                    w_sum += w
-    n = normals_in[b]
+    q = SampleQuery()
+    q.x = state.positions[b]
+    q.h = model.smoothing_length
+    acc = wp.static(grid_loop(fluid_velocity_term))(grid, q.x, q.h, state, q, wp.vec4(0.0))
+    v_sum = wp.vec3(acc[0], acc[1], acc[2])
+    w_sum = acc[3]
+    n = state.normals[b]
     v_t = v_sum - wp.dot(v_sum, n) * n
-    tau = viscosity * wp.length(v_t) / (0.5 * h)
-    shear_stress_out[b] = tau
+    tau = model.viscosity * wp.length(v_t) / (0.5 * q.h)
+    state.shear_stress[b] = tau
     if w_sum > 0.0:
-        fluid_velocity_out[b] = v_sum / w_sum
-    excess = tau - critical_stress[b]
+        state.fluid_velocity[b] = v_sum / w_sum
+    excess = tau - state.critical_stress[b]
     if excess > 0.0:
-        remaining[b] = remaining[b] - rate * excess * dt
+        state.remaining[b] = state.remaining[b] - rate * excess * dt
 
 
 @wp.kernel
 def detach_eroded_samples(
-    # State in:
-    remaining_in: wp.array(dtype=float),
-    fluid_velocity_in: wp.array(dtype=wp.vec3),
-    # State in/out:
-    phase: wp.array(dtype=wp.int32),
-    velocities: wp.array(dtype=wp.vec3),
-    accelerations: wp.array(dtype=wp.vec3),
+    state: State,
     # Out: [0] += number detached.
     detached_out: wp.array(dtype=wp.int32),
 ):
-    """Solid samples with nothing remaining become fluid particles (mass unchanged)."""
+    """Solid samples with nothing remaining become fluid particles (mass unchanged), moving
+    off with the local fluid velocity."""
     b = wp.tid()
-    if phase[b] != SOLID or remaining_in[b] > 0.0:
+    if state.phase[b] != SOLID or state.remaining[b] > 0.0:
         return
-    phase[b] = FLUID
-    velocities[b] = fluid_velocity_in[b]
-    accelerations[b] = wp.vec3(0.0)
+    state.phase[b] = FLUID
+    state.velocities[b] = state.fluid_velocity[b]
+    state.accelerations[b] = wp.vec3(0.0)
     wp.atomic_add(detached_out, 0, 1)
 
 
+@wp.func
+def fluid_count_term(state: State, q: SampleQuery, i: int, n: int) -> int:
+    if wp.length_sq(q.x - state.positions[i]) < q.h * q.h and state.phase[i] == FLUID:
+        return n + 1
+    return n
+
+
 @wp.kernel
-def mark_exposed_samples(
-    # Model:
-    grid: CellGrid,
-    smoothing_length: float,
-    # State in:
-    positions_in: wp.array(dtype=wp.vec3),
-    phase_in: wp.array(dtype=wp.int32),
-    depth_in: wp.array(dtype=float),
-    # State in/out: once exposed, a sample stays exposed.
-    exposed: wp.array(dtype=wp.int32),
-):
-    """Flag the solid samples the fluid can reach: those within h of their mesh's surface, and
-    those with a fluid particle (an eroded sample of the layer above, say) within h.
+def mark_exposed_samples(model: Model, grid: CellGrid, state: State):
+    """Flag the solid samples the fluid can reach (``exposed``; once exposed, a sample stays
+    exposed): those within h of their mesh's surface, and those with a fluid particle (an
+    eroded sample of the layer above, say) within h.
 
     Samples deeper than h sit under other samples: no fluid is within their kernel, so the
     erosion law would give them τ = 0. Skipping them saves the erosion kernel's neighbour loop,
@@ -122,19 +105,14 @@ def mark_exposed_samples(
     sample uncovered during a frame starts eroding from the next one.
     """
     b = grid.order[wp.tid()]
-    if phase_in[b] != SOLID or exposed[b] == 1:
+    if state.phase[b] != SOLID or state.exposed[b] == 1:
         return
-    h = smoothing_length
-    if depth_in[b] < h:
-        exposed[b] = 1
+    h = model.smoothing_length
+    if state.depth[b] < h:
+        state.exposed[b] = 1
         return
-    x = positions_in[b]
-    q = cell_query(grid, x, h)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                i = grid.order[k]
-                if wp.length_sq(x - positions_in[i]) < h * h and phase_in[i] == FLUID:
-                    exposed[b] = 1
-                    return
+    q = SampleQuery()
+    q.x = state.positions[b]
+    q.h = h
+    if wp.static(grid_loop(fluid_count_term))(grid, q.x, h, state, q, int(0)) > 0:
+        state.exposed[b] = 1

@@ -13,7 +13,9 @@ import functools
 import warp as wp
 
 from .boundary import wall_mode
-from .neighbours import CellGrid, assign_cell, cell_query, query_row
+from .fields import State
+from .model import Model
+from .neighbours import CellGrid, assign_cell, grid_loop
 from .phase import FLUID
 from .smoothing import w_poly6
 
@@ -35,32 +37,27 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
 
     @wp.kernel(module="unique")
     def integrate_positions(
-        # Model:
-        dt: float,
-        domain_lower: wp.vec3,
-        domain_upper: wp.vec3,
-        restitution: float,
+        model: Model,
         grid: CellGrid,
-        # State in:
-        phase_in: wp.array(dtype=wp.int32),
-        accelerations_in: wp.array(dtype=wp.vec3),
-        xsph_velocity_in: wp.array(dtype=wp.vec3),
-        # State in/out:
-        positions: wp.array(dtype=wp.vec3),
-        velocities: wp.array(dtype=wp.vec3),
+        dt: float,
+        # State in: phase, accelerations, xsph_velocity; in/out: positions, velocities.
+        state: State,
         # Out: the neighbour grid's keys, arrival ranks and (added to) cell counts.
         cell_keys_out: wp.array(dtype=wp.int32),
         cell_ranks_out: wp.array(dtype=wp.int32),
         cell_counts: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
-        x = positions[i]
-        if phase_in[i] == FLUID:
-            v = velocities[i]
+        x = state.positions[i]
+        domain_lower = model.lower
+        domain_upper = model.upper
+        restitution = model.restitution
+        if state.phase[i] == FLUID:
+            v = state.velocities[i]
             v_move = v
             if wp.static(with_xsph):
-                v_move = v + xsph_velocity_in[i]
-            x = x + v_move * dt + accelerations_in[i] * (0.5 * dt * dt)
+                v_move = v + state.xsph_velocity[i]
+            x = x + v_move * dt + state.accelerations[i] * (0.5 * dt * dt)
             if wp.static(with_walls):
                 for a in range(3):
                     if wp.static(floor_only):
@@ -75,63 +72,55 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
                             x[a] = domain_upper[a]
                             if v[a] > 0.0:
                                 v[a] = -restitution * v[a]
-                velocities[i] = v
-            positions[i] = x
+                state.velocities[i] = v
+            state.positions[i] = x
         assign_cell(grid, i, x, cell_keys_out, cell_ranks_out, cell_counts)
 
     return integrate_positions
 
 
 @wp.kernel
-def integrate_velocities(
-    dt: float,
-    # State in:
-    phase_in: wp.array(dtype=wp.int32),
-    accelerations_new: wp.array(dtype=wp.vec3),
-    # State in/out:
-    velocities: wp.array(dtype=wp.vec3),
-    accelerations: wp.array(dtype=wp.vec3),
-):
+def integrate_velocities(dt: float, state: State):
+    """Step 3 of Velocity Verlet where a pass added to a' after the force kernel:
+    v' = v + (a + a') dt/2 and a ← a' (``accelerations_new``)."""
     i = wp.tid()
-    if phase_in[i] != FLUID:
+    if state.phase[i] != FLUID:
         return
-    a_new = accelerations_new[i]
-    velocities[i] = velocities[i] + (accelerations[i] + a_new) * (0.5 * dt)
-    accelerations[i] = a_new
+    a_new = state.accelerations_new[i]
+    state.velocities[i] = state.velocities[i] + (state.accelerations[i] + a_new) * (0.5 * dt)
+    state.accelerations[i] = a_new
+
+
+@wp.struct
+class XsphQuery:
+    x: wp.vec3
+    v: wp.vec3
+    rho: float
+    i: int
+    h: float
+
+
+@wp.func
+def xsph_term(state: State, q: XsphQuery, j: int, dv: wp.vec3) -> wp.vec3:
+    """A fluid neighbour's pull m_j/ρ̄_ij (v_j - v_i) W_ij on the XSPH velocity."""
+    r2 = wp.length_sq(q.x - state.positions[j])
+    if j != q.i and r2 < q.h * q.h and state.phase[j] == FLUID:
+        w = w_poly6(r2, q.h)
+        return dv + (state.mass[j] / (0.5 * (q.rho + state.density[j])) * w) * (state.velocities[j] - q.v)
+    return dv
 
 
 @wp.kernel
-def compute_xsph_velocity(
-    # Model:
-    grid: CellGrid,
-    smoothing_length: float,
-    epsilon: float,
-    mass: wp.array(dtype=float),
-    # State in:
-    positions_in: wp.array(dtype=wp.vec3),
-    velocities_in: wp.array(dtype=wp.vec3),
-    phase_in: wp.array(dtype=wp.int32),
-    density_in: wp.array(dtype=float),
-    # Out:
-    xsph_velocity_out: wp.array(dtype=wp.vec3),
-):
+def compute_xsph_velocity(model: Model, grid: CellGrid, state: State):
     """XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""
     i = grid.order[wp.tid()]
-    if phase_in[i] != FLUID:
+    if state.phase[i] != FLUID:
         return
-    h = smoothing_length
-    x = positions_in[i]
-    v_i = velocities_in[i]
-    rho_i = density_in[i]
-    dv = wp.vec3(0.0)
-    q = cell_query(grid, x, h)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                j = grid.order[k]
-                r2 = wp.length_sq(x - positions_in[j])
-                if j != i and r2 < h * h and phase_in[j] == FLUID:
-                    w = w_poly6(r2, h)
-                    dv += (mass[j] / (0.5 * (rho_i + density_in[j])) * w) * (velocities_in[j] - v_i)
-    xsph_velocity_out[i] = epsilon * dv
+    q = XsphQuery()
+    q.x = state.positions[i]
+    q.v = state.velocities[i]
+    q.rho = state.density[i]
+    q.i = i
+    q.h = model.smoothing_length
+    dv = wp.static(grid_loop(xsph_term))(grid, q.x, q.h, state, q, wp.vec3(0.0))
+    state.xsph_velocity[i] = model.xsph * dv

@@ -7,21 +7,26 @@ the linear cell index ``cx + nx (cy + ny cz)``, particles of one cell in index o
 result is deterministic), and ``first[c]`` holds the first sorted slot of cell ``c``
 (``first[cells]`` = the particle count). The cells of one x-row are then one run of slots, so a
 query visits a few rows of contiguous memory instead of 27 separate cells, and trims each row to
-the chord of the query sphere through it (../shared/design/PHYSICS.md §8: the distance test
-stays ours).
+the chord of the query sphere through it (docs/physics.md §13).
 
-A query of radius h around ``x``::
+Every sum over neighbours goes through one of the loop factories below, which take the
+pair term as a ``wp.func`` and inline it with ``wp.static``, so that the traversal is written once:
 
-    q = cell_query(grid, x, h)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                j = grid.order[k]          # the particle in sorted slot k
+* :func:`grid_loop`: the particles within the rows of cells a ball reaches (the term gets the
+  particle index ``j = grid.order[k]``; it tests the distance itself);
+* :func:`slot_loop`: the same, handing the term the sorted slot ``k`` (for arrays packed in slot
+  order, which the hot density and force loops read);
+* :func:`listed_loop`: a slot's listed neighbours, or the grid where its list overflowed;
+* :func:`hash_grid_loop`: a ``wp.HashGrid`` query (rendering, sampling).
 
+A term is ``term(data, query, j, acc) -> acc``: ``data`` the arrays it reads (a struct),
+``query`` what it knows of the particle asking (a struct), ``acc`` what it sums.
 Kernels launched over the sorted slots read ``i = grid.order[tid]``, so that neighbouring
 threads work on neighbouring particles.
 """
+
+import functools
+from typing import Any
 
 import warp as wp
 
@@ -135,6 +140,112 @@ def query_row(grid: CellGrid, q: CellQuery, cy: int, cz: int) -> wp.vec2i:
 
 
 # --------------------------------------------------------------------------------------------------
+# The neighbour loops (written once; the pair term is inlined)
+# --------------------------------------------------------------------------------------------------
+
+
+@functools.cache
+def grid_loop(term):
+    """``loop(grid, x, radius, data, query, acc) -> acc``: ``acc = term(data, query, j, acc)`` for
+    every particle j of the rows of cells within ``radius`` of ``x`` (a superset of the
+    neighbours, in sorted order)."""
+
+    @wp.func
+    def loop(grid: CellGrid, x: wp.vec3, radius: float, data: Any, query: Any, acc: Any):
+        total = acc
+        q = cell_query(grid, x, radius)
+        for cz in range(q.lower[2], q.upper[2] + 1):
+            for cy in range(q.lower[1], q.upper[1] + 1):
+                slots = query_row(grid, q, cy, cz)
+                for k in range(slots[0], slots[1]):
+                    total = wp.static(term)(data, query, grid.order[k], total)
+        return total
+
+    return loop
+
+
+@functools.cache
+def slot_loop(term):
+    """As :func:`grid_loop`, but the term gets the sorted slot k of each candidate (for inputs
+    packed in slot order: one contiguous load per candidate, no read through the order)."""
+
+    @wp.func
+    def loop(grid: CellGrid, x: wp.vec3, radius: float, data: Any, query: Any, acc: Any):
+        total = acc
+        q = cell_query(grid, x, radius)
+        for cz in range(q.lower[2], q.upper[2] + 1):
+            for cy in range(q.lower[1], q.upper[1] + 1):
+                slots = query_row(grid, q, cy, cz)
+                for k in range(slots[0], slots[1]):
+                    total = wp.static(term)(data, query, k, total)
+        return total
+
+    return loop
+
+
+@functools.cache
+def listed_loop(term):
+    """``loop(grid, x, radius, lists, count, slot, data, query, acc) -> acc`` over the slots
+    listed for ``slot`` (entry m at ``m × slots + slot`` of ``lists``, ``count`` of them), or,
+    where ``count`` exceeds the lists' capacity, over the grid as :func:`slot_loop` does.
+
+    Both ways are one loop nest (a list is one pass of the row loops), so that the term is
+    inlined once: over a list every thread of a warp does pair work in every iteration, where a
+    grid search spends most iterations on candidates beyond the radius."""
+
+    @wp.func
+    def loop(
+        grid: CellGrid,
+        x: wp.vec3,
+        radius: float,
+        lists: wp.array(dtype=wp.int32),
+        count: int,
+        slot: int,
+        data: Any,
+        query: Any,
+        acc: Any,
+    ):
+        total = acc
+        slots_total = grid.order.shape[0]
+        listed = count <= lists.shape[0] / slots_total
+        q = CellQuery()  # listed: rows 0…0, one pass of the row loops, over the list
+        q.lower = wp.vec3i(0)
+        q.upper = wp.vec3i(0)
+        if not listed:
+            q = cell_query(grid, x, radius)
+        for cz in range(q.lower[2], q.upper[2] + 1):
+            for cy in range(q.lower[1], q.upper[1] + 1):
+                slots = wp.vec2i(0, count)
+                if not listed:
+                    slots = query_row(grid, q, cy, cz)
+                for t in range(slots[0], slots[1]):
+                    j = t
+                    if listed:
+                        j = lists[t * slots_total + slot]
+                    total = wp.static(term)(data, query, j, total)
+        return total
+
+    return loop
+
+
+@functools.cache
+def hash_grid_loop(term):
+    """``loop(grid_id, x, radius, data, query, acc) -> acc`` over the points of a
+    ``wp.HashGrid`` query around ``x`` (a superset of those within ``radius``)."""
+
+    @wp.func
+    def loop(grid_id: wp.uint64, x: wp.vec3, radius: float, data: Any, query: Any, acc: Any):
+        total = acc
+        found = wp.hash_grid_query(grid_id, x, radius)
+        j = int(0)
+        while wp.hash_grid_query_next(found, j):
+            total = wp.static(term)(data, query, j, total)
+        return total
+
+    return loop
+
+
+# --------------------------------------------------------------------------------------------------
 # Building the grid
 # --------------------------------------------------------------------------------------------------
 
@@ -211,6 +322,29 @@ def order_within_cells(
 # --------------------------------------------------------------------------------------------------
 
 
+@wp.struct
+class Ball:
+    """A query ball: its centre and squared radius (the ``query`` of the terms below)."""
+
+    x: wp.vec3
+    r2: float
+
+
+@wp.func
+def ball(x: wp.vec3, radius: float) -> Ball:
+    b = Ball()
+    b.x = x
+    b.r2 = radius * radius
+    return b
+
+
+@wp.func
+def count_term(positions: wp.array(dtype=wp.vec3), query: Ball, j: int, n: int) -> int:
+    if wp.length_sq(positions[j] - query.x) < query.r2:
+        return n + 1
+    return n
+
+
 @wp.kernel
 def count_neighbours(
     grid: CellGrid,
@@ -221,16 +355,24 @@ def count_neighbours(
     """Number of points within ``radius`` of each point, itself included."""
     i = grid.order[wp.tid()]
     x = positions_in[i]
-    r2 = radius * radius
-    n = int(0)
-    q = cell_query(grid, x, radius)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                if wp.length_sq(positions_in[grid.order[k]] - x) < r2:
-                    n += 1
-    counts_out[i] = n
+    counts_out[i] = wp.static(grid_loop(count_term))(grid, x, radius, positions_in, ball(x, radius), int(0))
+
+
+@wp.struct
+class ListQuery:
+    x: wp.vec3
+    r2: float
+    i: int
+    rows: wp.array2d(dtype=wp.int32)
+
+
+@wp.func
+def list_term(positions: wp.array(dtype=wp.vec3), query: ListQuery, j: int, n: int) -> int:
+    if wp.length_sq(positions[j] - query.x) < query.r2:
+        if n < query.rows.shape[1]:
+            query.rows[query.i, n] = j
+        return n + 1
+    return n
 
 
 @wp.kernel
@@ -244,21 +386,12 @@ def list_neighbours(
 ):
     """Fixed-capacity neighbour lists; ``counts_out`` may exceed the row width (truncated)."""
     i = grid.order[wp.tid()]
-    x = positions_in[i]
-    r2 = radius * radius
-    capacity = neighbours_out.shape[1]
-    n = int(0)
-    q = cell_query(grid, x, radius)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                j = grid.order[k]
-                if wp.length_sq(positions_in[j] - x) < r2:
-                    if n < capacity:
-                        neighbours_out[i, n] = j
-                    n += 1
-    counts_out[i] = n
+    q = ListQuery()
+    q.x = positions_in[i]
+    q.r2 = radius * radius
+    q.i = i
+    q.rows = neighbours_out
+    counts_out[i] = wp.static(grid_loop(list_term))(grid, q.x, radius, positions_in, q, int(0))
 
 
 @wp.kernel
@@ -274,13 +407,5 @@ def mark_near(
 ):
     i = wp.tid()
     x = points[i]
-    r2 = radius * radius
-    near = int(0)
-    q = cell_query(grid, x, radius)
-    for cz in range(q.lower[2], q.upper[2] + 1):
-        for cy in range(q.lower[1], q.upper[1] + 1):
-            slots = query_row(grid, q, cy, cz)
-            for k in range(slots[0], slots[1]):
-                if wp.length_sq(others[grid.order[k]] - x) < r2:
-                    near = 1
-    near_out[i] = near
+    near = wp.static(grid_loop(count_term))(grid, x, radius, others, ball(x, radius), int(0))
+    near_out[i] = wp.where(near > 0, 1, 0)

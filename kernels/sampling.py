@@ -1,7 +1,7 @@
 """Mesh to point cloud: surface samples, volume lattice samples, blue-noise weights.
 
 Device side only; the launchers and the tables these kernels read live in
-:mod:`warp_erosion.sampling`. See PHYSICS.md §1 for the formulas and their sources.
+:mod:`warp_erosion.sampling`. See docs/physics.md §1 for the formulas and their sources.
 
 Per-face table layout (``face_frames``, shape [face_count, 4], vec3), built once per mesh on the host:
 
@@ -15,6 +15,8 @@ of following faces -> vertices through two indirections.
 """
 
 import warp as wp
+
+from .neighbours import hash_grid_loop
 
 wp.set_module_options({"enable_backward": False})
 
@@ -151,6 +153,25 @@ def elimination_weight(distance: float, d_min: float, d_max: float, alpha: float
     return wp.pow(1.0 - d / d_max, alpha)
 
 
+@wp.struct
+class CandidateQuery:
+    p: wp.vec3
+    i: int
+    d_min: float
+    d_max: float
+    alpha: float
+    slot: int
+    neighbours: wp.array(dtype=wp.int32)
+    pair_weights: wp.array(dtype=float)
+
+
+@wp.func
+def closer_count(candidates: wp.array(dtype=wp.vec3), q: CandidateQuery, j: int, count: int) -> int:
+    if j != q.i and wp.length(candidates[j] - q.p) < q.d_max:
+        return count + 1
+    return count
+
+
 @wp.kernel
 def count_candidate_neighbours(
     # Model:
@@ -163,14 +184,34 @@ def count_candidate_neighbours(
 ):
     """Number of other candidates strictly closer than ``d_max`` to each candidate."""
     tid = wp.tid()
-    p = candidates_in[tid]
-    count = wp.int32(0)
-    query = wp.hash_grid_query(grid, p, d_max)
-    j = int(0)
-    while wp.hash_grid_query_next(query, j):
-        if j != tid and wp.length(candidates_in[j] - p) < d_max:
-            count += 1
-    counts_out[tid] = count
+    q = CandidateQuery()
+    q.p = candidates_in[tid]
+    q.i = tid
+    q.d_max = d_max
+    counts_out[tid] = wp.static(hash_grid_loop(closer_count))(grid, q.p, d_max, candidates_in, q, int(0))
+
+
+@wp.struct
+class WeightSum:
+    total: float
+    slot: int
+
+
+@wp.func
+def weight_term(candidates: wp.array(dtype=wp.vec3), q: CandidateQuery, j: int, acc: WeightSum) -> WeightSum:
+    """List j with its pair weight w_ij where it is closer than d_max, and sum the weights."""
+    if j == q.i:
+        return acc
+    d = wp.length(candidates[j] - q.p)
+    if not (d < q.d_max):
+        return acc
+    out = acc
+    w = elimination_weight(d, q.d_min, q.d_max, q.alpha)
+    q.neighbours[acc.slot] = j
+    q.pair_weights[acc.slot] = w
+    out.total = acc.total + w
+    out.slot = acc.slot + 1
+    return out
 
 
 @wp.kernel
@@ -194,18 +235,15 @@ def gather_candidate_weights(
     exactly the slots counted for it.
     """
     tid = wp.tid()
-    p = candidates_in[tid]
-    slot = offsets_in[tid]
-    total = float(0.0)
-    query = wp.hash_grid_query(grid, p, d_max)
-    j = int(0)
-    while wp.hash_grid_query_next(query, j):
-        if j != tid:
-            d = wp.length(candidates_in[j] - p)
-            if d < d_max:
-                w = elimination_weight(d, d_min, d_max, alpha)
-                neighbours_out[slot] = j
-                pair_weights_out[slot] = w
-                total += w
-                slot += 1
-    weights_out[tid] = total
+    q = CandidateQuery()
+    q.p = candidates_in[tid]
+    q.i = tid
+    q.d_min = d_min
+    q.d_max = d_max
+    q.alpha = alpha
+    q.neighbours = neighbours_out
+    q.pair_weights = pair_weights_out
+    acc = WeightSum()
+    acc.slot = offsets_in[tid]
+    acc = wp.static(hash_grid_loop(weight_term))(grid, q.p, d_max, candidates_in, q, acc)
+    weights_out[tid] = acc.total

@@ -65,7 +65,7 @@ def grad_w_spiky(r: wp.vec3, h: float) -> wp.vec3:
     """Spiky gradient ``-45/(π h⁶) (h - |r|)² r̂``.
 
     The paper writes ``(h - r)²/r`` for this term; the direction is ``r̂ = r/|r|``
-    (../shared/design/PHYSICS.md §2). Zero at ``r = 0`` so coincident particles get no NaN.
+    (docs/physics.md §2). Zero at ``r = 0`` so coincident particles get no NaN.
     """
     d = wp.length(r)
     if not (d < h) or d <= 1.0e-12 * h:

@@ -34,7 +34,9 @@ forward component is 1, so the ray parameter of a hit is its view depth.
 
 import warp as wp
 
+from .neighbours import hash_grid_loop
 from .phase import FLUID
+from .smoothing import grad_w_poly6, w_poly6
 
 wp.set_module_options({"enable_backward": False})
 
@@ -313,6 +315,42 @@ def raycast_mesh_depth(
         depth_out[j, i] = 0.0
 
 
+@wp.struct
+class Nearest:
+    """The ``found`` (≤ k) smallest squared distances so far, sorted, in ``best``."""
+
+    best: _knn_list
+    found: int
+
+
+@wp.struct
+class NearestQuery:
+    x: wp.vec3
+    i: int
+    k: int
+    r2_max: float
+
+
+@wp.func
+def nearest_term(positions: wp.array(dtype=wp.vec3), q: NearestQuery, j: int, acc: Nearest) -> Nearest:
+    """Insert j's squared distance into the sorted prefix, dropping the largest when full."""
+    if j == q.i:
+        return acc
+    d2 = wp.length_sq(q.x - positions[j])
+    if d2 > q.r2_max:
+        return acc
+    if acc.found == q.k and d2 >= acc.best[q.k - 1]:
+        return acc
+    out = acc
+    m = wp.min(acc.found, q.k - 1)
+    while m > 0 and out.best[m - 1] > d2:
+        out.best[m] = out.best[m - 1]
+        m -= 1
+    out.best[m] = d2
+    out.found = wp.min(acc.found + 1, q.k)
+    return out
+
+
 @wp.kernel
 def splat_radius_knn(
     # Neighbours:
@@ -336,35 +374,52 @@ def splat_radius_knn(
     i = wp.tid()
     if neighbour_count[i] >= k:
         return
-    x = positions[i]
-    r2_max = search_radius * search_radius
-    best = _knn_list()
-    found = int(0)
-    query = wp.hash_grid_query(grid, x, search_radius)
-    j = int(0)
-    while wp.hash_grid_query_next(query, j):
-        if j == i:
-            continue
-        d2 = wp.length_sq(x - positions[j])
-        if d2 > r2_max:
-            continue
-        if found == k and d2 >= best[k - 1]:
-            continue
-        # Insert d2 into the sorted prefix best[0:found], dropping the largest when full.
-        m = wp.min(found, k - 1)
-        while m > 0 and best[m - 1] > d2:
-            best[m] = best[m - 1]
-            m -= 1
-        best[m] = d2
-        found = wp.min(found + 1, k)
+    q = NearestQuery()
+    q.x = positions[i]
+    q.i = i
+    q.k = k
+    q.r2_max = search_radius * search_radius
+    nearest = Nearest()
+    nearest.best = _knn_list()
+    nearest = wp.static(hash_grid_loop(nearest_term))(grid, q.x, search_radius, positions, q, nearest)
+    found = nearest.found
     total = float(0.0)
     for m in range(found):
-        total += wp.sqrt(best[m])
+        total += wp.sqrt(nearest.best[m])
     neighbour_count[i] = found
     if found > 0:
         radii_out[i] = scale * total / float(found)
     else:
         radii_out[i] = 0.0
+
+
+@wp.struct
+class FluidVolumes:
+    """The fluid samples a colour field sums over."""
+
+    positions: wp.array(dtype=wp.vec3)
+    volumes: wp.array(dtype=float)
+    phase: wp.array(dtype=wp.int32)
+
+
+@wp.struct
+class ColourAt:
+    """A point where the colour field is evaluated, ``i`` the sample there (-1: none), h."""
+
+    x: wp.vec3
+    i: int
+    h: float
+
+
+@wp.func
+def colour_term(fluid: FluidVolumes, q: ColourAt, j: int, acc: wp.vec4) -> wp.vec4:
+    """A fluid sample's V_j (∇W_poly6, W_poly6) at q.x: (∇c, c) summed."""
+    if j == q.i or fluid.phase[j] != FLUID:
+        return acc
+    r = q.x - fluid.positions[j]
+    v = fluid.volumes[j]
+    g = wp.vec3(acc[0], acc[1], acc[2]) + v * grad_w_poly6(r, q.h)
+    return wp.vec4(g[0], g[1], g[2], acc[3] + v * w_poly6(wp.length_sq(r), q.h))
 
 
 @wp.kernel
@@ -393,21 +448,17 @@ def color_field_normals(
         normals_out[i] = wp.vec3(0.0)
         facing_out[i] = wp.uint8(0)
         return
-    x = positions[i]
+    fluid = FluidVolumes()
+    fluid.positions = positions
+    fluid.volumes = volumes
+    fluid.phase = phase
+    q = ColourAt()
+    q.x = positions[i]
+    q.i = i
+    q.h = smoothing_length
+    acc = wp.static(hash_grid_loop(colour_term))(grid, q.x, q.h, fluid, q, wp.vec4(0.0))
+    grad = wp.vec3(acc[0], acc[1], acc[2])
     h = smoothing_length
-    h2 = h * h
-    coeff = -945.0 / (32.0 * wp.pi * wp.pow(h, 9.0))
-    grad = wp.vec3(0.0)
-    query = wp.hash_grid_query(grid, x, h)
-    j = int(0)
-    while wp.hash_grid_query_next(query, j):
-        if j == i or phase[j] != FLUID:
-            continue
-        rij = x - positions[j]
-        r2 = wp.length_sq(rij)
-        if r2 < h2:
-            q = h2 - r2
-            grad += volumes[j] * coeff * q * q * rij
     magnitude = wp.length(grad)
     if magnitude * h >= surface_threshold:
         normals_out[i] = -grad / magnitude
@@ -461,24 +512,20 @@ def surface_splats(
     p = x + offset * (wp.cos(angle) * t1 + wp.sin(angle) * t2)
     h = smoothing_length
     h2 = h * h
-    c0 = 315.0 / (64.0 * wp.pi * wp.pow(h, 9.0))
-    c1 = -945.0 / (32.0 * wp.pi * wp.pow(h, 9.0))
+    fluid = FluidVolumes()
+    fluid.positions = positions
+    fluid.volumes = volumes
+    fluid.phase = phase
+    q = ColourAt()
+    q.i = -1
+    q.h = h
     grad = wp.vec3(0.0)
     converged = int(0)
     for _step in range(8):
-        c = float(0.0)
-        grad = wp.vec3(0.0)
-        query = wp.hash_grid_query(grid, p, h)
-        j = int(0)
-        while wp.hash_grid_query_next(query, j):
-            if phase[j] != FLUID:
-                continue
-            r = p - positions[j]
-            r2 = wp.length_sq(r)
-            if r2 < h2:
-                q = h2 - r2
-                c += volumes[j] * c0 * q * q * q
-                grad += volumes[j] * c1 * q * q * r
+        q.x = p
+        acc = wp.static(hash_grid_loop(colour_term))(grid, p, h, fluid, q, wp.vec4(0.0))
+        c = acc[3]
+        grad = wp.vec3(acc[0], acc[1], acc[2])
         g2 = wp.length_sq(grad)
         if g2 * h2 < 1.0e-6:
             return

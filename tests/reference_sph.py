@@ -1,7 +1,7 @@
 """Independent float64 NumPy reference of the SPH formulas used by warp_erosion.
 
 Everything here is brute force, O(N^2), written from the formulas only (design notes
-``shared/design/PHYSICS.md`` §2 and §5, the seed paper §3, Müller et al. 2003 and Akinci et al.
+docs/physics.md §2–§6, §9 and §12, the seed paper §3, Müller et al. 2003 and Akinci et al.
 2012), without looking at the Warp kernels, so that those kernels can be checked against it.
 
 Conventions (the same everywhere in this module):
@@ -76,14 +76,14 @@ def pairwise(positions, h: float) -> list[np.ndarray]:
 
 
 # --------------------------------------------------------------------------------------------------
-# Kernels (Müller et al. 2003; PHYSICS.md §2). All are zero for r >= h.
+# Kernels (Müller et al. 2003; docs/physics.md §2). All are zero for r >= h.
 # --------------------------------------------------------------------------------------------------
 
 
 def w_poly6(r, h: float) -> np.ndarray:
     """Poly6 kernel ``W(r) = 315 / (64 π h^9) (h^2 - r^2)^3`` for ``0 <= r < h``, else 0.
 
-    Source: Müller et al. 2003 eq. 20; seed paper §3 (density); PHYSICS.md §2.
+    Source: Müller et al. 2003 eq. 20; seed paper §3 (density); docs/physics.md §3.
     ``r`` is a distance (any shape), returns the same shape.
     """
     r = np.asarray(r, dtype=np.float64)
@@ -96,7 +96,7 @@ def grad_w_poly6(rvec, h: float) -> np.ndarray:
 
     ``r_vec = x_i - x_j`` (shape (..., 3)); the gradient is taken with respect to ``x_i`` and points
     from i towards j (W decreases outwards). Zero at ``r = 0``. Source: derivative of poly6,
-    Müller et al. 2003 §3.5 (colour field normal); seed paper §3; PHYSICS.md §2.
+    Müller et al. 2003 §3.5 (colour field normal); seed paper §3; docs/physics.md §12.
     """
     rvec = np.asarray(rvec, dtype=np.float64)
     r2 = np.einsum("...k,...k->...", rvec, rvec)
@@ -109,7 +109,7 @@ def lap_w_poly6(r, h: float) -> np.ndarray:
 
     Note it is non-zero at ``r = 0`` (``-2835 / (32 π h^5)``). Source: Müller et al. 2003 §3.5
     (colour field curvature); seed paper §3 writes the same expression as
-    ``945/(32πh^9) (r^2 - h^2)(7 r^2 - 3 h^2)`` with the sign absorbed; PHYSICS.md §2.
+    ``945/(32πh^9) (r^2 - h^2)(7 r^2 - 3 h^2)`` with the sign absorbed; docs/physics.md §2.
     """
     r = np.asarray(r, dtype=np.float64)
     inside = r < h
@@ -134,7 +134,7 @@ def grad_w_spiky(rvec, h: float) -> np.ndarray:
     ``r_vec = x_i - x_j`` (shape (..., 3)); gradient with respect to ``x_i``, pointing from i to j.
     At ``r = 0`` (self or coincident particles) the direction is undefined and the value is
     defined as exactly 0 — never NaN. The seed paper's ``(h - r)^2 / r`` is the magnitude times
-    ``r_vec / r`` with ``|r_vec| = r`` (PHYSICS.md §2). Source: Müller et al. 2003 eq. 21.
+    ``r_vec / r`` with ``|r_vec| = r`` (docs/physics.md §2). Source: Müller et al. 2003 eq. 21.
     """
     rvec = np.asarray(rvec, dtype=np.float64)
     r = np.sqrt(np.einsum("...k,...k->...", rvec, rvec))
@@ -163,7 +163,7 @@ def lap_w_viscosity(r, h: float) -> np.ndarray:
 
     This is the regular part of the Laplacian of ``w_viscosity`` for ``r > 0`` (the 1/r term also
     contributes a point mass at the origin, which SPH ignores). Finite at ``r = 0``
-    (``45 / (π h^5)``). Source: Müller et al. 2003 eq. 22; seed paper §3; PHYSICS.md §2.
+    (``45 / (π h^5)``). Source: Müller et al. 2003 eq. 22; seed paper §3; docs/physics.md §2.
     """
     r = np.asarray(r, dtype=np.float64)
     return np.where(r < h, 45.0 / (np.pi * h**6) * (h - r), 0.0)
@@ -196,14 +196,14 @@ def pressure_ideal(rho, k: float, rho0: float, p0: float = 0.0, clamp_negative: 
     """Ideal-gas-like equation of state of the seed paper §3: ``p = k (ρ - ρ0) - p0``.
 
     Note the sign of ``p0`` is the paper's (at rest density ``p = -p0``). With
-    ``clamp_negative=True`` the result is ``max(p, 0)`` (tensile-instability remedy, PHYSICS.md §3).
+    ``clamp_negative=True`` the result is ``max(p, 0)`` (tensile-instability remedy, docs/physics.md §4).
     """
     rho = np.asarray(rho, dtype=np.float64)
     return _clamp(k * (rho - rho0) - p0, clamp_negative)
 
 
 def pressure_tait(rho, rho0: float, c: float, clamp_negative: bool = False) -> np.ndarray:
-    """Tait equation of state (Becker & Teschner 2007; PHYSICS.md §2).
+    """Tait equation of state (Becker & Teschner 2007; docs/physics.md §4).
 
     ``p = B ((ρ/ρ0)^7 - 1)`` with ``B = ρ0 c^2 / 7`` (``c``: numerical speed of sound). With
     ``clamp_negative=True`` the result is ``max(p, 0)``.
@@ -219,7 +219,7 @@ def pressure_tait(rho, rho0: float, c: float, clamp_negative: bool = False) -> n
 
 
 def pressure_acceleration(positions, masses, rho, p, h: float) -> np.ndarray:
-    """Symmetric SPH pressure acceleration (seed paper §3, PHYSICS.md §2), shape (N, 3).
+    """Symmetric SPH pressure acceleration (seed paper §3, docs/physics.md §5), shape (N, 3).
 
     ``a_i = -Σ_{j≠i} m_j (p_i/ρ_i^2 + p_j/ρ_j^2) ∇W_spiky(x_i - x_j, h)``
 
@@ -288,7 +288,7 @@ def color_field(positions, masses, rho, h: float) -> tuple[np.ndarray, np.ndarra
         ``lap_i = Σ_j m_j/ρ_j ∇²W_poly6(|x_i - x_j|, h)``   (shape (N,); self term INCLUDED,
                   it is non-zero: ``m_i/ρ_i · (-2835 / (32 π h^5))``)
     ``n`` points into the fluid (towards higher c). Source: Müller et al. 2003 §3.5; seed paper §3;
-    PHYSICS.md §2. Including the self term makes ``lap ≈ 0`` deep inside a uniform fluid.
+    docs/physics.md §12. Including the self term makes ``lap ≈ 0`` deep inside a uniform fluid.
     """
     x = _as_points(positions)
     n_pts = len(x)
@@ -309,7 +309,7 @@ def surface_tension_acceleration(positions, masses, rho, sigma: float, threshold
 
     ``f_i = -σ lap_i n_i / |n_i|`` where ``|n_i| >= threshold`` (and ``|n_i| > 0``), else 0;
     ``a_i = f_i / ρ_i``, with ``n``, ``lap`` from ``color_field``. Source: Müller et al. 2003 §3.5,
-    seed paper §3, PHYSICS.md §2 (f_t is a force density, hence the division by ρ_i).
+    seed paper §3, docs/physics.md §12 (f_t is a force density, hence the division by ρ_i).
     """
     x = _as_points(positions)
     rho = _as_vector(rho, len(x), "rho")
@@ -322,7 +322,7 @@ def surface_tension_acceleration(positions, masses, rho, sigma: float, threshold
 
 
 # --------------------------------------------------------------------------------------------------
-# Boundary particles (Akinci et al. 2012, "Versatile rigid-fluid coupling"; PHYSICS.md §5)
+# Boundary particles (Akinci et al. 2012, "Versatile rigid-fluid coupling"; docs/physics.md §9)
 # --------------------------------------------------------------------------------------------------
 
 

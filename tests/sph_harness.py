@@ -9,7 +9,21 @@ from warp_erosion.kernels import boundary as k_boundary
 from warp_erosion.kernels import density as k_density
 from warp_erosion.kernels import forces as k_forces
 from warp_erosion.kernels import neighbours as k_neighbours
+from warp_erosion.kernels.fields import State
+from warp_erosion.kernels.model import Model, Packed
 from warp_erosion.neighbours import NeighbourGrid
+
+
+def model_struct(device, **values) -> Model:
+    """A Model struct with ``values`` (names of its fields) set, the rest zero."""
+    m = Model()
+    m.erosion_rate = wp.zeros(1, dtype=float, device=device)
+    m.akinci = wp.array([1], dtype=wp.int32, device=device)  # Akinci's formula
+    m.lower = wp.vec3(0.0)
+    m.upper = wp.vec3(1.0)
+    for name, value in values.items():
+        setattr(m, name, wp.vec3(*value) if isinstance(value, tuple) else value)
+    return m
 
 
 class Particles:
@@ -72,25 +86,27 @@ class Particles:
         return [np.sort(r[i, : c[i]]) for i in range(self.n)]
 
     def boundary_volume_mass(self, rest_density: float) -> np.ndarray:
-        akinci = wp.array([1], dtype=wp.int32, device=self.device)  # Akinci's formula
-        object_id = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        wp.launch(
-            k_boundary.compute_boundary_mass,
-            self.n,
-            [
-                self.grid,
-                self.h,
-                rest_density,
-                akinci,
-                self.mass,
-                self.x,
-                self.phase,
-                object_id,
-                self.boundary_mass,
-            ],
-            device=self.device,
-        )
+        model = model_struct(self.device, smoothing_length=self.h, rest_density=rest_density)
+        wp.launch(k_boundary.compute_boundary_mass, self.n, [model, self.grid, self.state()], device=self.device)
         return self.boundary_mass.numpy()
+
+    def state(self, density=None) -> State:
+        """The particle arrays as the kernels' State struct (unused fields empty)."""
+        st = State()
+        n, d = self.n, self.device
+        for name, dtype in (("accelerations", wp.vec3), ("accelerations_new", wp.vec3), ("pressure", float)):
+            setattr(st, name, wp.zeros(n, dtype=dtype, device=d))
+        st.positions, st.velocities, st.mass, st.phase = self.x, self.v, self.mass, self.phase
+        st.boundary_mass = self.boundary_mass
+        st.object_id = wp.zeros(n, dtype=wp.int32, device=d)
+        st.density = density if density is not None else wp.zeros(n, dtype=float, device=d)
+        return st
+
+    def packed(self) -> Packed:
+        pk = Packed()
+        pk.points, pk.motion, pk.terms = self.points, self.motion, self.terms
+        pk.neighbours, pk.neighbour_count = self.lists, self.list_counts
+        return pk
 
     def density_pressure(
         self,
@@ -108,31 +124,14 @@ class Particles:
             a, b = rest_density * sound_speed**2 / 7.0, 0.0
         else:
             a, b = stiffness, rest_pressure
-        rho = wp.zeros(self.n, dtype=float, device=self.device)
-        p = wp.zeros(self.n, dtype=float, device=self.device)
         self._gather()
-        wp.launch(
-            kernel,
-            self.n,
-            [
-                self.grid,
-                self.h,
-                rest_density,
-                a,
-                b,
-                self.lower,
-                self.upper,
-                self.points,
-                self.motion,
-                rho,
-                p,
-                self.terms,
-                self.lists,
-                self.list_counts,
-            ],
-            device=self.device,
+        st = self.state()
+        model = model_struct(
+            self.device, smoothing_length=self.h, rest_density=rest_density, eos_a=a, eos_b=b
         )
-        self.rho, self.p = rho, p
+        wp.launch(kernel, self.n, [model, self.grid, self.packed(), st], device=self.device)
+        self.rho, self.p = st.density, st.pressure
+        rho, p = st.density, st.pressure
         return rho.numpy(), p.numpy()
 
     def _gather(self) -> None:
@@ -140,12 +139,10 @@ class Particles:
         = velocity: dt = 0)."""
         self.points = wp.zeros(self.n, dtype=wp.vec4, device=self.device)
         self.motion = wp.zeros(self.n, dtype=wp.vec4, device=self.device)
-        zero = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         wp.launch(
             k_density.gather_sorted_particles,
             self.n,
-            [self.grid, 0.0, self.mass, self.boundary_mass, self.x, self.v, zero, self.phase],
-            [self.points, self.motion],
+            [self.grid, 0.0, self.state(), self.packed()],
             device=self.device,
         )
 
@@ -184,46 +181,25 @@ class Particles:
         kernel = k_forces.fluid_forces_kernel(viscosity > 0.0, solids, walls, artificial_viscosity > 0.0)
         out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         self._gather()
-        wp.launch(
-            kernel,
-            self.n,
-            [
-                self.grid,
-                self.h,
-                rest_density,
-                viscosity,
-                artificial_viscosity,
-                sound_speed,
-                boundary_viscosity,
-                wp.vec3(*gravity),
-                self.lower,
-                self.upper,
-                self.points,
-                self.motion,
-                self.terms,
-                self.lists,
-                self.list_counts,
-                0.0,  # no Verlet velocity update
-                self.v,
-                out,
-            ],
-            device=self.device,
+        model = model_struct(
+            self.device,
+            smoothing_length=self.h,
+            rest_density=rest_density,
+            viscosity=viscosity,
+            artificial_viscosity=artificial_viscosity,
+            sound_speed=sound_speed,
+            boundary_viscosity=boundary_viscosity,
+            gravity=tuple(gravity),
+            surface_tension=surface_tension,
+            normal_threshold=threshold,
         )
+        # integrate_dt = 0: no Verlet velocity update
+        wp.launch(kernel, self.n, [model, self.grid, self.packed(), 0.0, self.v, out], device=self.device)
         if surface_tension > 0.0:
             wp.launch(
                 k_forces.add_surface_tension,
                 self.n,
-                [
-                    self.grid,
-                    self.h,
-                    surface_tension,
-                    threshold,
-                    self.mass,
-                    self.x,
-                    self.phase,
-                    self.rho,
-                    out,
-                ],
+                [model, self.grid, self.state(self.rho), out],
                 device=self.device,
             )
         return out.numpy()
@@ -234,7 +210,7 @@ class Particles:
         wp.launch(
             k_forces.compute_colour_field,
             self.n,
-            [self.grid, self.h, self.mass, self.x, self.phase, self.rho, n_out, lap],
+            [self.grid, self.h, self.state(self.rho), n_out, lap],
             device=self.device,
         )
         return n_out.numpy(), lap.numpy()

@@ -77,7 +77,7 @@ def test_no_fluid_enters_a_hard_solid(device):
     }
     scene = Scene(load_scene_config(data), device=device)
     sim = Simulation(scene, device)
-    assert not sim.has_erosion
+    assert not sim.features.erosion
     sim.run(seconds=0.6)
     depth = _inside_depth(sim.positions(), scene.solids[0].mesh, device)
     # The sampled solid resolves its surface to one spacing: its outer lattice nodes lie up to
@@ -207,8 +207,7 @@ def test_hardening_raises_critical_stress_with_depth(device):
 
 
 def test_usd_cache_follows_detachment_with_stable_unique_ids(device, tmp_path):
-    from warp_erosion.output import UsdFrameWriter
-    from warp_erosion.usd import read_usd_frames
+    from warp_erosion.output import UsdFrameWriter, read_usd_frames
 
     sim = Simulation(_scene(SHEAR, device, erosion_rate=400.0, critical_stress=0.2), device)
     writer = UsdFrameWriter(tmp_path / "erosion.usdc", sim)

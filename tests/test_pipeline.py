@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -54,8 +55,16 @@ def test_no_walls_compiles_no_wall_code(device):
         sim.step()
         sim.launches = {k: v - before.get(k, 0) for k, v in sim.launch_counts.items() if v > before.get(k, 0)}
     assert "walls" not in walls.launches and walls.launches == none.launches
-    for name in ("_positions_kernel", "_density_kernel", "_forces_kernel"):
-        assert getattr(walls, name) is not getattr(none, name), name
+    from warp_erosion.kernels import density, forces, integrate
+
+    for sim in (walls, none):  # the kernels each scene's features select
+        f = sim.features
+        sim.kernels = (
+            integrate.integrate_positions_kernel(f.xsph, f.walls),
+            density.density_pressure_kernel(f.eos, f.clamp_negative_pressure, f.walls),
+            forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity),
+        )
+    assert all(a is not b for a, b in zip(walls.kernels, none.kernels, strict=True))
     plan_walls = {p.name: p for p in walls.plan()}["walls"]
     assert plan_walls.enabled and plan_walls.fused and plan_walls.kernel == "integrate_positions"
 
@@ -149,7 +158,7 @@ def test_builtin_scenes_load_and_step(device):
 
 def test_adaptive_time_step_follows_the_flow(device):
     sim = Simulation(_scene(), device)
-    assert sim.adaptive and sim.dt_limit == "acoustic"
+    assert sim.features.adaptive and sim.dt_limit == "acoustic"
     first = sim.dt
     sim.run(frames=3)
     # The first frame assumes the fastest fall the domain allows; later frames use the
@@ -192,7 +201,8 @@ def test_verlet_velocity_update_in_the_force_kernel_matches_its_own_pass(device)
     scene = _scene(fluid__surface_tension=0.0)
     fused = Simulation(scene, device)
     separate = Simulation(scene, device)
-    separate.has_surface_tension = True  # σ = 0: the pass adds nothing
+    # σ = 0: the pass adds nothing
+    separate.workspace.features = dataclasses.replace(separate.features, surface_tension=True)
     for sim in (fused, separate):
         for _ in range(6):
             sim.step()
@@ -212,7 +222,7 @@ def test_neighbour_lists_hold_every_neighbour_of_a_settling_fluid(device, ratio)
     sim = Simulation(_scene(fluid__smoothing_ratio=ratio), device)
     for _ in range(20):
         sim.step()
-    counts = sim._neighbour_count.numpy()
+    counts = sim.workspace.packed.neighbour_count.numpy()
     assert 0 < counts.max() <= sim.list_capacity
 
 

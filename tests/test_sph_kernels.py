@@ -51,7 +51,7 @@ def test_neighbour_lists_match_brute_force(device, offset):
 
 
 def test_grid_negative_coordinates_match_brute_force(device):
-    # PHYSICS.md §8: grid cells were reported to miss neighbours at negative coordinates.
+    # Warp's hash grid was reported to miss neighbours at negative coordinates (NVIDIA/warp #1256).
     rng = np.random.default_rng(3)
     for lo, hi in ((-1.0, 1.0), (-5.0, -3.0)):
         x = rng.uniform(lo, hi, (4000, 3))
@@ -289,14 +289,20 @@ def test_stability_check_kernel_matches_numpy(device, count):
     block = k_diagnostics.check_block_dim(wp.get_device(device))
     extremes = wp.zeros(2, dtype=float, device=device)
     bad = wp.zeros(1, dtype=wp.int32, device=device)
-    arrays = [wp.array(q.astype(np.float32), dtype=wp.vec3, device=device) for q in (x, v, a)]
-    arrays.append(wp.array(rho.astype(np.float32), dtype=float, device=device))
+    from warp_erosion.kernels.fields import State
+
+    state = State()
+    state.positions, state.velocities, state.accelerations = (
+        wp.array(q.astype(np.float32), dtype=wp.vec3, device=device) for q in (x, v, a)
+    )
+    state.density = wp.array(rho.astype(np.float32), dtype=float, device=device)
+    state.phase = wp.array(phase, dtype=wp.int32, device=device)
     wp.launch_tiled(
         k_diagnostics.check_fluid_state,
         dim=[(count + block - 1) // block],
         block_dim=block,
         device=device,
-        inputs=[count, wp.array(phase, dtype=wp.int32, device=device), *arrays],
+        inputs=[count, state],
         outputs=[extremes, bad],
     )
     fluid = phase == 0

@@ -24,9 +24,21 @@ from .config import (
     SolidConfig,
     load_scene_config,
 )
+from .errors import InputError
 from .mesh import BUILTIN_MESHES, MeshError, TriangleMesh, load_mesh
-from .model import FLUID, INACTIVE, SOLID, ParticleSet, ParticleState
+from .model import FLUID, INACTIVE, SOLID, ParticleSet, ParticleState, Phase
 from .neighbours import NeighbourGrid
+from .output import (
+    CheckpointWriter,
+    FrameRenderer,
+    NpzFrameWriter,
+    PlyWriter,
+    UsdCacheWriter,
+    UsdFrameWriter,
+    Writer,
+    read_usd_frames,
+    writers_for,
+)
 from .render import Camera, Image, Light, RenderSettings, color_by, render_splats, save_png
 from .sampling import (
     SurfaceSamples,
@@ -37,12 +49,18 @@ from .sampling import (
 )
 from .scene import Scene, load_scene
 from .solver import MassBudget, Simulation, SimulationBlowUp
-from .usd import UsdCacheWriter, read_usd_frames
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Camera",
+    "CheckpointWriter",
+    "FrameRenderer",
+    "NpzFrameWriter",
+    "PlyWriter",
+    "UsdFrameWriter",
+    "Writer",
+    "writers_for",
     "Image",
     "Light",
     "MassBudget",
@@ -54,6 +72,8 @@ __all__ = [
     "save_png",
     "BUILTIN_MESHES",
     "FLUID",
+    "InputError",
+    "Phase",
     "INACTIVE",
     "SOLID",
     "DomainConfig",

@@ -122,3 +122,19 @@ class NeighbourGrid:
     def describe(self) -> str:
         nx, ny, nz = self.dims
         return f"{nx}×{ny}×{nz} cells of {self.cell_size:g} m, particles sorted by cell at each build"
+
+    def count_within(self, positions: wp.array, radius: float) -> wp.array:
+        """How many of ``positions`` lie within ``radius`` of each of them, itself included
+        (int32, one per point). A diagnostic (the benchmark's neighbour counts), not a pass of
+        the step: ``positions`` must be the points this grid was last built from, and any
+        ``radius`` works (the query covers as many cells as it needs)."""
+        n = positions.shape[0]
+        counts = wp.zeros(n, dtype=wp.int32, device=self.device)
+        if n:
+            wp.launch(
+                k_neighbours.count_neighbours,
+                n,
+                [self.grid, float(radius), positions, counts],
+                device=self.device,
+            )
+        return counts

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 import warp as wp
 
+from ..kernels.fields import FIELDS, PERSISTENT, State
 from ..kernels.phase import Phase
 
 FLUID, SOLID, INACTIVE = Phase.FLUID, Phase.SOLID, Phase.INACTIVE
@@ -82,82 +83,37 @@ _PARTICLE_FIELDS = tuple(f.name for f in fields(ParticleSet))
 
 
 class ParticleState:
-    """Device arrays of all particles (``particle_count`` of them).
+    """Device arrays of all particles (``particle_count`` of them), one attribute per field of
+    :data:`~warp_erosion.kernels.fields.FIELDS` (the one declaration: names, types, units and
+    how each is filled are listed there).
 
-    Attributes:
-        positions: [m], vec3, shape [particle_count].
-        velocities: [m/s], vec3.
-        accelerations: [m/s²], vec3: a at the current positions (Velocity Verlet's ``a``).
-        accelerations_new: [m/s²], vec3: scratch for ``a'`` at the new positions.
-        density: [kg/m³], float32 (fluid particles only; 0 elsewhere).
-        pressure: [Pa], float32 (fluid particles only).
-        mass: [kg], float32 (see :class:`ParticleSet`).
-        boundary_mass: [kg], float32: Akinci Ψ_b = ρ0 V_b of solid samples, 0 for fluid.
-        phase: int32, see :data:`FLUID`, :data:`SOLID`, :data:`INACTIVE`.
-        ids: int64, stable per particle for the whole run (USD ``ids``).
-        normals: unit vec3, surface normals of solid samples.
-        object_id: int32, solid object of each sample, -1 for fluid.
-        critical_stress: [Pa], float32: erosion threshold τ_c of each solid sample.
-        depth: [m], float32: depth of each solid sample below its mesh's surface.
-        exposed: int32, 1 for solid samples the fluid can reach (within h of the surface, or
-            uncovered by erosion): only those run the erosion law.
-        remaining: float32 in [0, 1]: fraction of each solid sample not yet eroded (1 for fluid).
-        shear_stress: [Pa], float32: last wall shear stress τ estimated at each solid sample.
-        fluid_velocity: [m/s], vec3: Shepard-averaged fluid velocity at each solid sample, the
-            velocity an eroded sample leaves with.
-        xsph_velocity: [m/s], vec3: XSPH velocity correction (scratch).
+    :attr:`struct` holds the same arrays as one :class:`~warp_erosion.kernels.fields.State`
+    struct, the argument kernels take.
     """
+
+    FIELDS = FIELDS
+    PERSISTENT = PERSISTENT
+    """Every per-particle array that carries state from one step to the next (the others are
+    scratch rewritten each step): what a checkpoint saves and what reordering gathers."""
+    ARRAYS = PERSISTENT
+    """The arrays :meth:`numpy` copies by default."""
 
     def __init__(self, particles: ParticleSet, device: wp.context.Device | str | None = None):
         n = len(particles)
         self.device = wp.get_device(device)
         self.particle_count = n
-        d = self.device
-        self.positions = wp.array(particles.positions, dtype=wp.vec3, device=d)
-        self.velocities = wp.array(particles.velocities, dtype=wp.vec3, device=d)
-        self.accelerations = wp.zeros(n, dtype=wp.vec3, device=d)
-        self.accelerations_new = wp.zeros(n, dtype=wp.vec3, device=d)
-        self.density = wp.zeros(n, dtype=float, device=d)
-        self.pressure = wp.zeros(n, dtype=float, device=d)
-        self.mass = wp.array(particles.mass, dtype=float, device=d)
-        self.boundary_mass = wp.zeros(n, dtype=float, device=d)
-        self.phase = wp.array(particles.phase, dtype=wp.int32, device=d)
-        self.ids = wp.array(np.arange(n, dtype=np.int64), dtype=wp.int64, device=d)
-        self.normals = wp.array(particles.normals, dtype=wp.vec3, device=d)
-        self.object_id = wp.array(particles.object_id, dtype=wp.int32, device=d)
-        self.critical_stress = wp.array(particles.critical_stress, dtype=float, device=d)
-        self.depth = wp.array(particles.depth, dtype=float, device=d)
-        self.exposed = wp.zeros(n, dtype=wp.int32, device=d)
-        self.remaining = wp.array(np.ones(n, np.float32), dtype=float, device=d)
-        self.shear_stress = wp.zeros(n, dtype=float, device=d)
-        self.fluid_velocity = wp.zeros(n, dtype=wp.vec3, device=d)
-        self.xsph_velocity = wp.zeros(n, dtype=wp.vec3, device=d)
-
-    PERSISTENT = (
-        "positions",
-        "velocities",
-        "accelerations",
-        "density",
-        "pressure",
-        "mass",
-        "boundary_mass",
-        "phase",
-        "ids",
-        "normals",
-        "object_id",
-        "critical_stress",
-        "depth",
-        "exposed",
-        "remaining",
-        "shear_stress",
-        "fluid_velocity",
-    )
-    """Every per-particle array that carries state from one step to the next (the others,
-    ``accelerations_new`` and ``xsph_velocity``, are scratch rewritten each step): what a
-    checkpoint saves and what reordering gathers."""
-
-    ARRAYS = PERSISTENT
-    """The arrays :meth:`numpy` copies by default."""
+        self.struct = State()
+        for f in FIELDS:
+            if f.init == "particles":
+                array = wp.array(getattr(particles, f.name), dtype=f.dtype, device=self.device)
+            elif f.init == "ids":
+                array = wp.array(np.arange(n, dtype=np.int64), dtype=f.dtype, device=self.device)
+            elif f.init == "ones":
+                array = wp.array(np.ones(n, np.float32), dtype=f.dtype, device=self.device)
+            else:
+                array = wp.zeros(n, dtype=f.dtype, device=self.device)
+            setattr(self, f.name, array)
+            setattr(self.struct, f.name, array)
 
     def numpy(self, names: tuple[str, ...] = ARRAYS) -> dict[str, np.ndarray]:
         """Copy the named arrays to the host."""

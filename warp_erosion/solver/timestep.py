@@ -1,4 +1,4 @@
-"""Time-step limits of weakly compressible SPH (../shared/design/PHYSICS.md §3).
+"""Time-step limits of weakly compressible SPH (docs/physics.md §11).
 
 Each limit is a bound on dt; the step is the minimum times a safety (CFL) factor.
 """

@@ -1,0 +1,75 @@
+"""The erosion passes: the excess-shear-stress law, detachment, exposure (docs/physics.md §10)."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..kernels import erosion as k_erosion
+from .registry import PassSpec
+
+
+def _erode(name: str):
+    def launch(ws) -> None:
+        ws.launch(name, k_erosion.erode_solid_samples, [ws.model, ws.grid, ws.erosion_dt, ws.state.struct])
+
+    return launch
+
+
+def _detach(ws) -> None:
+    counter = ws.scratch_array("detached", 1, wp.int32)
+    counter.zero_()
+    ws.launch("detach", k_erosion.detach_eroded_samples, [ws.state.struct, counter])
+    ws.detached = int(counter.numpy()[0])
+
+
+def _exposure(ws) -> None:
+    ws.launch("exposure", k_erosion.mark_exposed_samples, [ws.model, ws.grid, ws.state.struct])
+
+
+def _erodible(sim) -> str:
+    return ", ".join(o.name for o in sim.scene.solids if o.erodible)
+
+
+def _nothing_erodes(sim) -> str:
+    return "no solids" if not sim.features.solids else "every [[solid]] has erosion_rate = 0"
+
+
+def _erosion(f) -> bool:
+    return f.erosion
+
+
+PASSES = (
+    PassSpec(
+        "erosion",
+        "erode_solid_samples",
+        _erosion,
+        lambda sim: f"excess shear stress on {_erodible(sim)}, applied every {sim.erosion_interval} steps",
+        _erode("erosion"),
+        why_not=_nothing_erodes,
+    ),
+    PassSpec(
+        "erosion_flush",
+        "erode_solid_samples",
+        _erosion,
+        lambda sim: "the erosion of the frame's last steps, so that every frame erodes over its duration",
+        _erode("erosion_flush"),
+        why_not=_nothing_erodes,
+    ),
+    PassSpec(
+        "detach",
+        "detach_eroded_samples",
+        _erosion,
+        lambda sim: "used-up samples become fluid (then boundary volumes and densities recomputed)",
+        _detach,
+        why_not=_nothing_erodes,
+        prepare=lambda ws: ws.scratch_array("detached", 1, wp.int32),
+    ),
+    PassSpec(
+        "exposure",
+        "mark_exposed_samples",
+        _erosion,
+        lambda sim: "samples within h of the surface or of fluid marked exposed: only they erode",
+        _exposure,
+        why_not=_nothing_erodes,
+    ),
+)

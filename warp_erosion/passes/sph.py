@@ -1,0 +1,185 @@
+"""The SPH passes of a Velocity Verlet step (paper §3; docs/physics.md §3–§13)."""
+
+from __future__ import annotations
+
+from ..kernels import boundary as k_boundary
+from ..kernels import density as k_density
+from ..kernels import forces as k_forces
+from ..kernels import integrate as k_integrate
+from .registry import PassSpec
+
+
+def _always(features) -> bool:
+    return True
+
+
+def _neighbour_grid(ws) -> None:
+    with ws.counted("neighbour_grid"):
+        if ws.stage == "step":  # the position kernel has assigned the cells
+            ws.neighbours.sort(ws.particle_count)
+        else:
+            ws.neighbours.build(ws.state.positions)
+
+
+def _xsph(ws) -> None:
+    ws.launch("xsph", k_integrate.compute_xsph_velocity, [ws.model, ws.grid, ws.state.struct])
+
+
+def _integrate_positions(ws) -> None:
+    f, g = ws.features, ws.neighbours
+    g.begin()
+    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls)
+    ws.launch(
+        "integrate_positions",
+        kernel,
+        [ws.model, ws.grid, ws.dt, ws.state.struct, g.keys, g.ranks, g.cell_counts],
+    )
+
+
+def _gather(ws) -> None:
+    dt = ws.dt if ws.stage == "step" else 0.0  # predicted velocities within a step only
+    ws.launch("gather", k_density.gather_sorted_particles, [ws.grid, dt, ws.state.struct, ws.packed])
+
+
+def _density_pressure(ws) -> None:
+    f = ws.features
+    kernel = k_density.density_pressure_kernel(f.eos, f.clamp_negative_pressure, f.walls)
+    ws.launch("density_pressure", kernel, [ws.model, ws.grid, ws.packed, ws.state.struct])
+
+
+def _accelerations_out(ws):
+    """Where a' goes: the step's velocity update is fused into the force kernel unless the
+    surface-tension pass must add to a' first (then into ``accelerations_new``)."""
+    s = ws.state
+    if ws.stage == "step" and ws.features.surface_tension:
+        return s.accelerations_new, 0.0
+    return s.accelerations, ws.dt if ws.stage == "step" else 0.0
+
+
+def _fluid_forces(ws) -> None:
+    f = ws.features
+    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity)
+    out, integrate_dt = _accelerations_out(ws)
+    ws.launch(
+        "fluid_forces",
+        kernel,
+        [ws.model, ws.grid, ws.packed, integrate_dt, ws.state.velocities, out],
+    )
+
+
+def _surface_tension(ws) -> None:
+    out, _ = _accelerations_out(ws)
+    ws.launch("surface_tension", k_forces.add_surface_tension, [ws.model, ws.grid, ws.state.struct, out])
+
+
+def _integrate_velocities(ws) -> None:
+    ws.launch("integrate_velocities", k_integrate.integrate_velocities, [ws.dt, ws.state.struct])
+
+
+def _boundary_volume(ws) -> None:
+    ws.launch("boundary_volume", k_boundary.compute_boundary_mass, [ws.model, ws.grid, ws.state.struct])
+
+
+def _dt_reason(sim) -> str:
+    if sim.features.adaptive:
+        return f"adaptive: limits re-evaluated each frame (now {sim.dt:.3g} s, {sim.dt_limit})"
+    return f"fixed dt = {sim.dt:.3g} s"
+
+
+def _forces_reason(sim) -> str:
+    f, fl = sim.features, sim.config.fluid
+    text = "pressure (spiky) + gravity"
+    if f.viscosity:
+        text += f" + viscosity μ = {fl.viscosity:g} Pa·s"
+    else:
+        text += " (viscosity compiled out: [fluid].viscosity = 0)"
+    if f.artificial_viscosity:
+        text += f" + artificial viscosity α = {fl.artificial_viscosity:g}"
+    if f.solids:
+        text += " + solid pressure/friction"
+    return text
+
+
+def _density_reason(sim) -> str:
+    fl = sim.config.fluid
+    return (
+        f"poly6 density, {fl.eos} EOS"
+        + (", p clamped ≥ 0" if fl.clamp_negative_pressure else "")
+        + (", with solid boundary mass" if sim.features.solids else "")
+    )
+
+
+PASSES = (
+    PassSpec(
+        "neighbour_grid",
+        "counting sort",
+        _always,
+        lambda sim: sim.neighbours.describe() + " (in a step: cells assigned in the position kernel)",
+        _neighbour_grid,
+    ),
+    PassSpec(
+        "xsph",
+        "compute_xsph_velocity",
+        lambda f: f.xsph,
+        lambda sim: f"XSPH ε = {sim.config.fluid.xsph:g}",
+        _xsph,
+        why_not=lambda sim: "[fluid].xsph = 0",
+    ),
+    PassSpec(
+        "integrate_positions",
+        "integrate_positions",
+        _always,
+        lambda sim: f"Velocity Verlet: x' = x + v dt + a dt²/2; {_dt_reason(sim)}",
+        _integrate_positions,
+    ),
+    PassSpec(
+        "walls",
+        "integrate_positions",
+        lambda f: f.has_walls,
+        lambda sim: (
+            f'[domain].walls = "{sim.features.walls}": ghost particles in the density and force '
+            f"kernels, projection with restitution {sim.config.domain.restitution} compiled into "
+            "the position kernel"
+        ),
+        None,
+        why_not=lambda sim: '[domain].walls = "none": no ghosts, no projection compiled in',
+        fused_into=lambda f: "integrate_positions",
+    ),
+    PassSpec(
+        "gather",
+        "gather_sorted_particles",
+        _always,
+        lambda sim: "positions, lent masses, predicted velocities and phases packed in cell order",
+        _gather,
+    ),
+    PassSpec("density_pressure", "compute_density_pressure", _always, _density_reason, _density_pressure),
+    PassSpec("fluid_forces", "compute_fluid_forces", _always, _forces_reason, _fluid_forces),
+    PassSpec(
+        "surface_tension",
+        "add_surface_tension",
+        lambda f: f.surface_tension,
+        lambda sim: f"colour field, σ = {sim.config.fluid.surface_tension:g} N/m",
+        _surface_tension,
+        why_not=lambda sim: "[fluid].surface_tension = 0",
+    ),
+    PassSpec(
+        "integrate_velocities",
+        "integrate_velocities",
+        _always,
+        lambda sim: "Velocity Verlet: v' = v + (a + a') dt/2"
+        + ("" if sim.features.surface_tension else ", in the force kernel (nothing adds to a' after it)"),
+        _integrate_velocities,
+        fused_into=lambda f: None if f.surface_tension else "compute_fluid_forces",
+    ),
+    PassSpec(
+        "boundary_volume",
+        "compute_boundary_mass",
+        lambda f: f.solids,
+        lambda sim: (
+            f"boundary mass of {sim.scene.solid_particle_count} solid samples (lattice mass for "
+            "volume samples, Akinci volumes for surface samples)"
+        ),
+        _boundary_volume,
+        why_not=lambda sim: "no solid samples in the scene",
+    ),
+)

@@ -1,0 +1,63 @@
+"""Checkpoints: everything a :class:`~warp_erosion.solver.Simulation` needs to continue a run
+exactly (the persistent particle fields and the time loop's counters), as NumPy arrays."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from ..config import SceneError
+from ..model import ParticleState
+
+ARRAYS = ParticleState.PERSISTENT
+SCALARS = (
+    "time",
+    "step_count",
+    "frame",
+    "dt",
+    "steps_per_frame",
+    "max_speed",
+    "max_acceleration",
+    "detached_count",
+)
+
+
+def fingerprint(config) -> str:
+    """A digest of the scene configuration; a checkpoint only resumes the same scene."""
+    return hashlib.sha256(repr(config).encode()).hexdigest()[:16]
+
+
+def capture(sim) -> dict[str, np.ndarray]:
+    data = sim.state.numpy(ARRAYS)
+    for name in SCALARS:
+        data[name] = np.asarray(getattr(sim, name))
+    data["warned_limits"] = np.asarray(sorted(sim.warned_limits), dtype=str)
+    data["fingerprint"] = np.asarray(sim.config_fingerprint())
+    return data
+
+
+def apply(sim, data) -> None:
+    """Load ``data`` into ``sim`` (a SceneError, naming what does not fit, if it is not a
+    checkpoint of this scene)."""
+    if "fingerprint" not in data or str(data["fingerprint"]) != sim.config_fingerprint():
+        raise SceneError(
+            "--resume: the checkpoint was written for a different scene "
+            "configuration; run without --resume to start over"
+        )
+    missing = [k for k in (*ARRAYS, *SCALARS, "warned_limits") if k not in data]
+    if missing:
+        raise SceneError(f"--resume: the checkpoint lacks {', '.join(missing)}; run without --resume")
+    for name in ARRAYS:
+        values = np.asarray(data[name])
+        target = getattr(sim.state, name)
+        expected = (target.shape[0], *getattr(target.dtype, "_shape_", ()))
+        if values.shape != expected:
+            raise SceneError(
+                f"--resume: checkpoint field {name} has shape {values.shape}, the scene needs {expected}"
+            )
+        target.assign(values)
+    for name in SCALARS:
+        kind = type(getattr(sim, name))
+        setattr(sim, name, kind(np.asarray(data[name]).item()))
+    sim.warned_limits = {str(v) for v in np.asarray(data["warned_limits"]).reshape(-1)}
