@@ -10,7 +10,7 @@ from collections import Counter
 import pytest
 
 from warp_erosion.config import load_scene_config
-from warp_erosion.passes import STAGES, registry
+from warp_erosion.passes import STAGE_NAMES, pipeline, registry
 from warp_erosion.scene import Scene
 from warp_erosion.solver import Simulation
 
@@ -101,7 +101,7 @@ def test_graph_replay_counts_the_same_launches(device):
 def test_plan_lists_every_stage_and_pass(device):
     sim = Simulation(_scene(device), device)
     plan = sim.plan()
-    assert [s for s in dict.fromkeys(p.stage for p in plan)] == list(STAGES)
+    assert [s for s in dict.fromkeys(p.stage for p in plan)] == list(STAGE_NAMES)
     assert {p.name for p in plan} == set(registry())
     assert all(p.reason for p in plan if p.enabled), [p.name for p in plan if p.enabled and not p.reason]
     by_stage = {(p.stage, p.name): p for p in plan}
@@ -112,8 +112,8 @@ def test_plan_lists_every_stage_and_pass(device):
 
 
 def test_every_pass_is_in_a_stage():
-    staged = {e.name for entries in STAGES.values() for e in entries}
-    assert staged == set(registry())
+    for spec in pipeline():
+        assert any(spec.condition(stage) is not None for stage in STAGE_NAMES), spec.name
 
 
 def test_erosion_interval_divides_frames_as_the_expectation_assumes(device):

@@ -1,17 +1,28 @@
-"""The pipeline as data: every pass, the stages that order them, and the plan read from both."""
+"""The pipeline as data: every pass in the order it runs, and the plan read from that list."""
 
-from .registry import CONDITIONS, STAGES, Entry, Pass, PassSpec, plan, registry, stage_passes
+from .registry import (
+    CONDITIONS,
+    STAGE_NAMES,
+    Pass,
+    PassSpec,
+    pipeline,
+    plan,
+    registry,
+    stage_passes,
+    verlet_in_force_kernel,
+)
 from .workspace import Workspace, default_list_capacity
 
 __all__ = [
     "CONDITIONS",
-    "STAGES",
-    "Entry",
+    "STAGE_NAMES",
     "Pass",
     "PassSpec",
     "Workspace",
     "default_list_capacity",
+    "pipeline",
     "plan",
     "registry",
     "stage_passes",
+    "verlet_in_force_kernel",
 ]

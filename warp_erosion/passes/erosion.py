@@ -38,38 +38,47 @@ def _erosion(f) -> bool:
     return f.erosion
 
 
-PASSES = (
-    PassSpec(
-        "erosion",
-        "erode_solid_samples",
-        _erosion,
-        lambda sim: f"excess shear stress on {_erodible(sim)}, applied every {sim.erosion_interval} steps",
-        _erode("erosion"),
-        why_not=_nothing_erodes,
-    ),
-    PassSpec(
-        "erosion_flush",
-        "erode_solid_samples",
-        _erosion,
-        lambda sim: "the erosion of the frame's last steps, so that every frame erodes over its duration",
-        _erode("erosion_flush"),
-        why_not=_nothing_erodes,
-    ),
-    PassSpec(
-        "detach",
-        "detach_eroded_samples",
-        _erosion,
-        lambda sim: "used-up samples become fluid (then boundary volumes and densities recomputed)",
-        _detach,
-        why_not=_nothing_erodes,
-        prepare=lambda ws: ws.scratch_array("detached", 1, wp.int32),
-    ),
-    PassSpec(
-        "exposure",
-        "mark_exposed_samples",
-        _erosion,
-        lambda sim: "samples within h of the surface or of fluid marked exposed: only they erode",
-        _exposure,
-        why_not=_nothing_erodes,
-    ),
+
+EROSION = PassSpec(
+    "erosion",
+    (("step", "erosion_due"),),
+    "erode_solid_samples",
+    _erosion,
+    lambda sim: f"excess shear stress on {_erodible(sim)}, applied every {sim.erosion_interval} steps",
+    _erode("erosion"),
+    why_not=_nothing_erodes,
+)
+
+
+EROSION_FLUSH = PassSpec(
+    "erosion_flush",
+    (("frame end", "erosion_due"),),
+    "erode_solid_samples",
+    _erosion,
+    lambda sim: "the erosion of the frame's last steps, so that every frame erodes over its duration",
+    _erode("erosion_flush"),
+    why_not=_nothing_erodes,
+)
+
+
+DETACH = PassSpec(
+    "detach",
+    ("frame end",),
+    "detach_eroded_samples",
+    _erosion,
+    lambda sim: "used-up samples become fluid (then boundary volumes and densities recomputed)",
+    _detach,
+    why_not=_nothing_erodes,
+    prepare=lambda ws: ws.scratch_array("detached", 1, wp.int32),
+)
+
+
+EXPOSURE = PassSpec(
+    "exposure",
+    ("setup", "frame end"),
+    "mark_exposed_samples",
+    _erosion,
+    lambda sim: "samples within h of the surface or of fluid marked exposed: only they erode",
+    _exposure,
+    why_not=_nothing_erodes,
 )

@@ -60,26 +60,29 @@ def _stability_check(ws) -> None:
     wp.copy(non_finite_host, non_finite)
 
 
-PASSES = (
-    PassSpec(
-        "reorder",
-        "gather_field",
-        lambda f: True,
-        lambda sim: "particle arrays gathered into the neighbour grid's cell order each frame"
-        + ("; it and the steps replayed as CUDA graphs" if sim.use_graph else ""),
-        _reorder,
-        why_not=lambda sim: "Simulation.reorder = False",
-        prepare=_reorder_buffers,
+
+REORDER = PassSpec(
+    "reorder",
+    ("frame start",),
+    "gather_field",
+    lambda f: True,
+    lambda sim: "particle arrays gathered into the neighbour grid's cell order each frame"
+    + ("; it and the steps replayed as CUDA graphs" if sim.use_graph else ""),
+    _reorder,
+    why_not=lambda sim: "Simulation.reorder = False",
+    prepare=_reorder_buffers,
+)
+
+
+STABILITY_CHECK = PassSpec(
+    "stability_check",
+    ("check",),
+    "check_fluid_state",
+    lambda f: True,
+    lambda sim: (
+        f"every {sim.check_interval} steps and each frame: NaN/Inf, "
+        f"speed > {sim.config.simulation.max_speed:g} m/s"
     ),
-    PassSpec(
-        "stability_check",
-        "check_fluid_state",
-        lambda f: True,
-        lambda sim: (
-            f"every {sim.check_interval} steps and each frame: NaN/Inf, "
-            f"speed > {sim.config.simulation.max_speed:g} m/s"
-        ),
-        _stability_check,
-        prepare=_check_buffers,
-    ),
+    _stability_check,
+    prepare=_check_buffers,
 )

@@ -6,7 +6,7 @@ from ..kernels import boundary as k_boundary
 from ..kernels import density as k_density
 from ..kernels import forces as k_forces
 from ..kernels import integrate as k_integrate
-from .registry import PassSpec
+from .registry import PassSpec, verlet_in_force_kernel
 
 
 def _always(features) -> bool:
@@ -47,19 +47,22 @@ def _density_pressure(ws) -> None:
     ws.launch("density_pressure", kernel, [ws.model, ws.grid, ws.packed, ws.state.struct])
 
 
-def _accelerations_out(ws):
-    """Where a' goes: the step's velocity update is fused into the force kernel unless the
-    surface-tension pass must add to a' first (then into ``accelerations_new``)."""
+def accelerations_out(ws):
+    """Where a step's a' goes, and the dt of the force kernel's Verlet velocity update: the
+    update is fused into the force kernel unless a pass adds to a' after it (then a' goes to
+    ``accelerations_new`` and ``integrate_velocities`` ends the step). Outside a step: a."""
     s = ws.state
-    if ws.stage == "step" and ws.features.surface_tension:
-        return s.accelerations_new, 0.0
-    return s.accelerations, ws.dt if ws.stage == "step" else 0.0
+    if ws.stage != "step":
+        return s.accelerations, 0.0
+    if verlet_in_force_kernel(ws.features):
+        return s.accelerations, ws.dt
+    return s.accelerations_new, 0.0
 
 
 def _fluid_forces(ws) -> None:
     f = ws.features
     kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity)
-    out, integrate_dt = _accelerations_out(ws)
+    out, integrate_dt = accelerations_out(ws)
     ws.launch(
         "fluid_forces",
         kernel,
@@ -68,7 +71,7 @@ def _fluid_forces(ws) -> None:
 
 
 def _surface_tension(ws) -> None:
-    out, _ = _accelerations_out(ws)
+    out, _ = accelerations_out(ws)
     ws.launch("surface_tension", k_forces.add_surface_tension, [ws.model, ws.grid, ws.state.struct, out])
 
 
@@ -109,77 +112,107 @@ def _density_reason(sim) -> str:
     )
 
 
-PASSES = (
-    PassSpec(
-        "neighbour_grid",
-        "counting sort",
-        _always,
-        lambda sim: sim.neighbours.describe() + " (in a step: cells assigned in the position kernel)",
-        _neighbour_grid,
+
+NEIGHBOUR_GRID = PassSpec(
+    "neighbour_grid",
+    ("setup", "frame start", "step"),
+    "counting sort",
+    _always,
+    lambda sim: sim.neighbours.describe() + " (in a step: cells assigned in the position kernel)",
+    _neighbour_grid,
+)
+
+
+XSPH = PassSpec(
+    "xsph",
+    ("step",),
+    "compute_xsph_velocity",
+    lambda f: f.xsph,
+    lambda sim: f"XSPH ε = {sim.config.fluid.xsph:g}",
+    _xsph,
+    why_not=lambda sim: "[fluid].xsph = 0",
+)
+
+
+INTEGRATE_POSITIONS = PassSpec(
+    "integrate_positions",
+    ("step",),
+    "integrate_positions",
+    _always,
+    lambda sim: f"Velocity Verlet: x' = x + v dt + a dt²/2; {_dt_reason(sim)}",
+    _integrate_positions,
+)
+
+
+WALLS = PassSpec(
+    "walls",
+    ("step",),
+    "integrate_positions",
+    lambda f: f.has_walls,
+    lambda sim: (
+        f'[domain].walls = "{sim.features.walls}": ghost particles in the density and force '
+        f"kernels, projection with restitution {sim.config.domain.restitution} compiled into "
+        "the position kernel"
     ),
-    PassSpec(
-        "xsph",
-        "compute_xsph_velocity",
-        lambda f: f.xsph,
-        lambda sim: f"XSPH ε = {sim.config.fluid.xsph:g}",
-        _xsph,
-        why_not=lambda sim: "[fluid].xsph = 0",
+    None,
+    why_not=lambda sim: '[domain].walls = "none": no ghosts, no projection compiled in',
+    fused_into=lambda f: "integrate_positions",
+)
+
+
+GATHER = PassSpec(
+    "gather",
+    ("setup", "step", ("frame end", "detached")),
+    "gather_sorted_particles",
+    _always,
+    lambda sim: "positions, lent masses, predicted velocities and phases packed in cell order",
+    _gather,
+)
+
+
+DENSITY_PRESSURE = PassSpec(
+    "density_pressure",
+    ("setup", "step", ("frame end", "detached")), "compute_density_pressure", _always, _density_reason, _density_pressure)
+
+
+FLUID_FORCES = PassSpec(
+    "fluid_forces",
+    ("setup", "step"), "compute_fluid_forces", _always, _forces_reason, _fluid_forces)
+
+
+SURFACE_TENSION = PassSpec(
+    "surface_tension",
+    ("setup", "step"),
+    "add_surface_tension",
+    lambda f: f.surface_tension,
+    lambda sim: f"colour field, σ = {sim.config.fluid.surface_tension:g} N/m",
+    _surface_tension,
+    why_not=lambda sim: "[fluid].surface_tension = 0",
+    adds_acceleration=True,
+)
+
+
+INTEGRATE_VELOCITIES = PassSpec(
+    "integrate_velocities",
+    ("step",),
+    "integrate_velocities",
+    _always,
+    lambda sim: "Velocity Verlet: v' = v + (a + a') dt/2"
+    + (", in the force kernel (nothing adds to a' after it)" if verlet_in_force_kernel(sim.features) else ""),
+    _integrate_velocities,
+    fused_into=lambda f: "compute_fluid_forces" if verlet_in_force_kernel(f) else None,
+)
+
+
+BOUNDARY_VOLUME = PassSpec(
+    "boundary_volume",
+    ("setup", ("frame end", "detached")),
+    "compute_boundary_mass",
+    lambda f: f.solids,
+    lambda sim: (
+        f"boundary mass of {sim.scene.solid_particle_count} solid samples (lattice mass for "
+        "volume samples, Akinci volumes for surface samples)"
     ),
-    PassSpec(
-        "integrate_positions",
-        "integrate_positions",
-        _always,
-        lambda sim: f"Velocity Verlet: x' = x + v dt + a dt²/2; {_dt_reason(sim)}",
-        _integrate_positions,
-    ),
-    PassSpec(
-        "walls",
-        "integrate_positions",
-        lambda f: f.has_walls,
-        lambda sim: (
-            f'[domain].walls = "{sim.features.walls}": ghost particles in the density and force '
-            f"kernels, projection with restitution {sim.config.domain.restitution} compiled into "
-            "the position kernel"
-        ),
-        None,
-        why_not=lambda sim: '[domain].walls = "none": no ghosts, no projection compiled in',
-        fused_into=lambda f: "integrate_positions",
-    ),
-    PassSpec(
-        "gather",
-        "gather_sorted_particles",
-        _always,
-        lambda sim: "positions, lent masses, predicted velocities and phases packed in cell order",
-        _gather,
-    ),
-    PassSpec("density_pressure", "compute_density_pressure", _always, _density_reason, _density_pressure),
-    PassSpec("fluid_forces", "compute_fluid_forces", _always, _forces_reason, _fluid_forces),
-    PassSpec(
-        "surface_tension",
-        "add_surface_tension",
-        lambda f: f.surface_tension,
-        lambda sim: f"colour field, σ = {sim.config.fluid.surface_tension:g} N/m",
-        _surface_tension,
-        why_not=lambda sim: "[fluid].surface_tension = 0",
-    ),
-    PassSpec(
-        "integrate_velocities",
-        "integrate_velocities",
-        _always,
-        lambda sim: "Velocity Verlet: v' = v + (a + a') dt/2"
-        + ("" if sim.features.surface_tension else ", in the force kernel (nothing adds to a' after it)"),
-        _integrate_velocities,
-        fused_into=lambda f: None if f.surface_tension else "compute_fluid_forces",
-    ),
-    PassSpec(
-        "boundary_volume",
-        "compute_boundary_mass",
-        lambda f: f.solids,
-        lambda sim: (
-            f"boundary mass of {sim.scene.solid_particle_count} solid samples (lattice mass for "
-            "volume samples, Akinci volumes for surface samples)"
-        ),
-        _boundary_volume,
-        why_not=lambda sim: "no solid samples in the scene",
-    ),
+    _boundary_volume,
+    why_not=lambda sim: "no solid samples in the scene",
 )
