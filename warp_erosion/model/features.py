@@ -3,7 +3,7 @@ kernel factories compile terms in from these flags, and nothing else reads the c
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,8 @@ class Features:
     clamp_negative_pressure: bool
     adaptive: bool
     """``[simulation].time_step = "auto"``: dt chosen anew each frame."""
+    config: object = field(default=None, compare=False, repr=False)
+    """The scene configuration, for a pass whose switch is one config value of its own."""
 
     @property
     def has_walls(self) -> bool:
@@ -54,4 +56,5 @@ class Features:
             eos=fluid.eos,
             clamp_negative_pressure=fluid.clamp_negative_pressure,
             adaptive=cfg.simulation.time_step == "auto",
+            config=cfg,
         )
