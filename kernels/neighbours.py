@@ -145,10 +145,11 @@ def query_row(grid: CellGrid, q: CellQuery, cy: int, cz: int) -> wp.vec2i:
 
 
 @functools.cache
-def grid_loop(term):
+def grid_loop(term, by_slot: bool = False):
     """``loop(grid, x, radius, data, query, acc) -> acc``: ``acc = term(data, query, j, acc)`` for
     every particle j of the rows of cells within ``radius`` of ``x`` (a superset of the
-    neighbours, in sorted order)."""
+    neighbours, in sorted order). With ``by_slot`` the term gets the sorted slot k of each
+    candidate instead of the particle ``grid.order[k]`` (for inputs packed in slot order)."""
 
     @wp.func
     def loop(grid: CellGrid, x: wp.vec3, radius: float, data: Any, query: Any, acc: Any):
@@ -158,29 +159,19 @@ def grid_loop(term):
             for cy in range(q.lower[1], q.upper[1] + 1):
                 slots = query_row(grid, q, cy, cz)
                 for k in range(slots[0], slots[1]):
-                    total = wp.static(term)(data, query, grid.order[k], total)
+                    j = k
+                    if wp.static(not by_slot):
+                        j = grid.order[k]
+                    total = wp.static(term)(data, query, j, total)
         return total
 
     return loop
 
 
-@functools.cache
 def slot_loop(term):
-    """As :func:`grid_loop`, but the term gets the sorted slot k of each candidate (for inputs
-    packed in slot order: one contiguous load per candidate, no read through the order)."""
-
-    @wp.func
-    def loop(grid: CellGrid, x: wp.vec3, radius: float, data: Any, query: Any, acc: Any):
-        total = acc
-        q = cell_query(grid, x, radius)
-        for cz in range(q.lower[2], q.upper[2] + 1):
-            for cy in range(q.lower[1], q.upper[1] + 1):
-                slots = query_row(grid, q, cy, cz)
-                for k in range(slots[0], slots[1]):
-                    total = wp.static(term)(data, query, k, total)
-        return total
-
-    return loop
+    """:func:`grid_loop` handing the term sorted slots: one contiguous load per candidate of
+    the packed inputs, no read through the order."""
+    return grid_loop(term, by_slot=True)
 
 
 @functools.cache
