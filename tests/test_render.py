@@ -356,3 +356,23 @@ def test_surface_splats_lie_on_the_colour_field_iso_surface(device):
     assert radius.min() > np.linalg.norm(ball[source], axis=1).min()
     assert np.all(np.sum(splat_normals * points, axis=1) > 0)
     assert np.all(np.linalg.norm(points - ball[source], axis=1) < h)
+
+
+def test_simulation_render_draws_the_particles_with_the_scene_camera(device):
+    import warp_erosion as we
+
+    sim = we.Simulation(we.load_scene("drop", device=device), device=device)
+    image = sim.render(width=160, height=90)
+    pixels = np.asarray(image.pixels)
+    assert pixels.shape == (90, 160, 3)
+    background = pixels[0, 0]
+    drawn = np.any(np.abs(pixels - background) > 1e-3, axis=2)
+    # The drop (a sphere of radius 0.14 m in a 0.8 m box) covers a small, central patch.
+    rows, cols = np.nonzero(drawn)
+    assert 10 < drawn.sum() < 0.5 * drawn.size
+    assert 40 < cols.mean() < 120 and 20 < rows.mean() < 70
+    by_speed = np.asarray(sim.render(width=160, height=90, color_by="speed").pixels)
+    assert not np.array_equal(by_speed, pixels)  # another colouring, same coverage
+    assert np.array_equal(np.any(np.abs(by_speed - background) > 1e-3, axis=2), drawn)
+    with pytest.raises(ValueError, match="color_by"):
+        sim.render(color_by="temperature")

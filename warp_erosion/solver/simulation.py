@@ -484,6 +484,16 @@ class Simulation:
             self.workspace.stage = "setup"
             registry()["neighbour_grid"].launch(self.workspace)
 
+    def render(self, *, width: int | None = None, height: int | None = None, camera=None, **options):
+        """The current state as a point-splat :class:`~warp_erosion.render.Image` (shows itself in
+        a notebook; ``.save(path)`` writes a PNG), with the scene's ``[render]`` camera, lights and
+        colouring unless given: ``width``/``height`` resize the scene's camera, ``camera`` replaces
+        it; ``color_by`` ("phase", "density", "speed", "erosion"), ``surface_splats``, ``lights``."""
+        from ..render.frame import render_state, scene_camera
+
+        camera = camera or scene_camera(self.config, width, height)
+        return render_state(self, camera=camera, **options)
+
     def __repr__(self) -> str:
         return (
             f"Simulation({self.scene.name!r}, {self.particle_count} particles, "
