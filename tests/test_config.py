@@ -54,7 +54,7 @@ def _error(data) -> str:
         ),
         (
             {"fluid": BLOCK, "simulation": {"time_step": "aut"}},
-            '[simulation].time_step = "aut": expected a number or one of "auto"',
+            '[simulation].time_step = "aut": expected a number > 0 or "auto" (did you mean "auto"?)',
         ),
     ],
 )
@@ -106,3 +106,81 @@ def test_a_config_built_in_code_is_checked_like_a_file():
         fluid=FluidConfig(block=[FluidBlock(shape="sphere", center=(0.5, 0.5, 0.5), radius=0.1)])
     )
     assert Scene(good, device="cpu").fluid_particle_count > 0
+
+
+ICO = "v 0 0 1\nv 1 0 -1\nv -1 1 -1\nv -1 -1 -1\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n"  # a tetrahedron
+
+
+def _scene_with_mesh(mesh: str) -> str:
+    return (
+        "[[fluid.block]]\nlower = [0.0, 0.0, 0.0]\nupper = [0.1, 0.1, 0.1]\n\n"
+        f'[[solid]]\nmesh = "{mesh}"\nscale = 0.05\ntranslation = [0.5, 0.5, 0.5]\n'
+    )
+
+
+def test_mesh_paths_in_a_scene_file_are_relative_to_its_folder(tmp_path, monkeypatch):
+    folder = tmp_path / "project" / "scenes"
+    (folder / "meshes").mkdir(parents=True)
+    (folder / "meshes" / "ico.obj").write_text(ICO)
+    (folder / "scene.toml").write_text(_scene_with_mesh("meshes/ico.obj"))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    config = load_scene_config(folder / "scene.toml")
+    assert config.solid[0].mesh == str(folder / "meshes" / "ico.obj")  # held resolved
+    assert config.solid[0].label == "ico"
+    assert Scene(config, device="cpu").solid_particle_count > 0
+    relative = load_scene_config("../project/scenes/scene.toml")  # a relative scene path too
+    assert relative.solid[0].mesh == str(folder / "meshes" / "ico.obj")
+
+
+def test_a_missing_mesh_names_the_resolved_path_and_the_rule(tmp_path, monkeypatch):
+    (tmp_path / "scene.toml").write_text(_scene_with_mesh("ico.obj"))
+    monkeypatch.chdir("/")
+    with pytest.raises(SceneError) as info:
+        load_scene_config(tmp_path / "scene.toml")
+    assert str(info.value) == (
+        f'[solid][0].mesh = "ico.obj": mesh file not found: {tmp_path / "ico.obj"} (a relative mesh path '
+        f"is resolved against the scene file's folder ({tmp_path}))"
+    )
+
+
+def test_mesh_paths_in_a_dict_are_relative_to_the_working_directory(tmp_path, monkeypatch):
+    (tmp_path / "ico.obj").write_text(ICO)
+    data = {"fluid": BLOCK, "solid": [{"mesh": "ico.obj", "scale": 0.05, "translation": [0.5] * 3}]}
+    monkeypatch.chdir(tmp_path)
+    assert load_scene_config(data).solid[0].mesh == "ico.obj"
+    monkeypatch.chdir("/")
+    with pytest.raises(SceneError, match=r"resolved against the working directory"):
+        load_scene_config(data)
+
+
+def test_meshes_in_memory_and_paths_are_accepted_from_python(tmp_path):
+    import trimesh
+
+    from warp_erosion.config import FluidBlock, FluidConfig, SceneConfig, SolidConfig
+    from warp_erosion.mesh import load_mesh
+
+    (tmp_path / "ico.obj").write_text(ICO)
+    place = {"scale": 0.05, "translation": (0.5, 0.5, 0.5)}
+    solids = [
+        SolidConfig(mesh=trimesh.creation.icosphere(subdivisions=1), name="tri", **place),
+        SolidConfig(mesh=load_mesh("box"), **place | {"translation": (0.3, 0.5, 0.5)}),
+        SolidConfig(mesh=tmp_path / "ico.obj", **place | {"translation": (0.7, 0.5, 0.5)}),
+    ]
+    config = SceneConfig(
+        fluid=FluidConfig(block=[FluidBlock(lower=(0, 0, 0), upper=(0.1, 0.1, 0.1))]), solid=solids
+    )
+    scene = Scene(config, device="cpu")
+    assert [obj.name for obj in scene.solids] == ["tri", "box", "ico"]
+    assert all(obj.count > 0 for obj in scene.solids)
+    assert scene.config.solid[2].mesh == str(tmp_path / "ico.obj")  # a Path is held as its string
+    with pytest.raises(SceneError, match=r"^\[solid\]\[0\]\.mesh = 5: expected a string or a TriangleMesh"):
+        load_scene_config({"fluid": BLOCK, "solid": [{"mesh": 5}]})
+
+
+def test_load_scene_config_takes_a_built_in_scene_name():
+    config = load_scene_config("bunny_erosion")
+    assert config.name == "bunny_erosion" and config.solid[0].mesh == "bunny"
+    with pytest.raises(SceneError, match="no built-in scene 'bunny_erosio'; built-in scenes: bunny_erosion"):
+        load_scene_config("bunny_erosio")

@@ -1,12 +1,13 @@
 """Mesh loading, placement and validation (host only: no Warp kernels run here)."""
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
-from warp_erosion.mesh import BUILTIN_MESHES, MeshError, TriangleMesh, load_mesh
+from warp_erosion.mesh import BUILTIN_MESHES, MeshError, TriangleMesh, load_mesh, resolve_mesh_source
 
 
 @pytest.fixture(scope="module")
@@ -107,6 +108,74 @@ def test_bad_placement_arguments_name_the_argument(argument, value):
         load_mesh("box", **{argument: value})
 
 
+@pytest.mark.parametrize(
+    ("suffix", "text"),
+    [
+        (".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 nan 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n"),
+        (
+            ".ply",
+            "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+            "element face 4\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n"
+            "0 inf 1\n3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 2\n",
+        ),
+    ],
+)
+def test_nan_vertices_in_a_file_are_refused_not_dropped(tmp_path, suffix, text):
+    # trimesh's processing would drop vertex 3 and the three faces using it: a tetrahedron would
+    # load as one triangle.
+    path = tmp_path / f"tetra{suffix}"
+    path.write_text(text)
+    with pytest.raises(
+        MeshError, match=r"1 of 4 vertices have NaN or Inf coordinates \(first: vertex 3, counting from 0"
+    ):
+        load_mesh(path)
+
+
+def test_a_file_trimesh_cannot_decode_is_one_line_without_the_import_error(tmp_path, monkeypatch):
+    def cannot_decode(*args, **kwargs):
+        raise ModuleNotFoundError("No module named 'charset_normalizer'")
+
+    monkeypatch.setattr(trimesh, "load_mesh", cannot_decode)
+    path = tmp_path / "scan.stl"
+    path.write_bytes(b"\xff\xfe")
+    with pytest.raises(MeshError) as error:
+        load_mesh(path)
+    assert str(error.value) == f"{path}: not a readable STL file (its bytes are not text trimesh can decode)"
+
+
+def test_meshes_in_memory_are_placed_like_files():
+    box = load_mesh("box")
+    moved = load_mesh(box, scale=2.0, translation=(1.0, 0.0, 0.0))
+    assert moved.volume == pytest.approx(8.0) and moved.name == "box"
+    np.testing.assert_allclose(moved.bounds.mean(axis=0), [1.0, 0.0, 0.0], atol=1e-12)
+    from_trimesh = load_mesh(trimesh.creation.box(extents=(1.0, 2.0, 3.0)))
+    assert from_trimesh.volume == pytest.approx(6.0) and from_trimesh.name == "trimesh"
+    assert repr(box) == "TriangleMesh('box', 8 vertices, 12 triangles)"
+
+
+def test_relative_mesh_paths_resolve_against_the_given_folder(tmp_path):
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "parts" / "ico.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert resolve_mesh_source("parts/ico.obj", tmp_path) == str(tmp_path / "parts" / "ico.obj")
+    assert resolve_mesh_source(str(tmp_path / "parts" / "ico.obj"), Path("/elsewhere")) == str(
+        tmp_path / "parts" / "ico.obj"
+    )
+    assert resolve_mesh_source("box", tmp_path) == "box"  # a built-in name, no file of that name here
+    (tmp_path / "box").write_text("")
+    assert resolve_mesh_source("box", tmp_path) == str(tmp_path / "box")  # a file wins, as in the cwd
+    (tmp_path / "parts" / "a.usda").write_text("#usda 1.0\n")
+    assert (
+        resolve_mesh_source("a.usda:/World/Box", tmp_path / "parts")
+        == f"{tmp_path / 'parts' / 'a.usda'}:/World/Box"
+    )
+    with pytest.raises(MeshError) as error:
+        resolve_mesh_source("ico.obj", tmp_path, "the scene file's folder")
+    assert str(error.value) == (
+        f"mesh file not found: {tmp_path / 'ico.obj'} (a relative mesh path is resolved against the scene "
+        "file's folder)"
+    )
+
+
 def test_missing_file_is_reported_with_its_path(tmp_path):
     missing = tmp_path / "nothing_here.obj"
     with pytest.raises(MeshError, match="not found") as error:
@@ -188,6 +257,34 @@ def test_open_mesh_is_not_watertight():
     opened = TriangleMesh(sphere.vertices, sphere.faces[1:], name="open")
     assert sphere.is_watertight
     assert not opened.is_watertight
+
+
+def test_edge_counts_tell_open_from_misoriented_edges():
+    sphere = load_mesh("sphere")
+    assert sphere.edge_counts == {"open": 0, "misoriented": 0, "non_manifold": 0} and sphere.is_closed
+    opened = TriangleMesh(sphere.vertices, sphere.faces[2:], name="open")
+    assert opened.edge_counts["open"] > 0 and not opened.is_closed
+    assert opened.closure_problem().startswith(f"it is open: {opened.edge_counts['open']} boundary edges")
+    faces = sphere.faces.copy()
+    faces[0] = faces[0, ::-1]
+    flipped = TriangleMesh(sphere.vertices, faces, name="flipped")
+    assert flipped.edge_counts == {"open": 0, "misoriented": 3, "non_manifold": 0}
+    assert (
+        flipped.closure_problem()
+        == "3 edges join triangles wound in opposite senses (inconsistent orientation)"
+    )
+
+
+def test_a_dangling_triangle_opens_a_mesh_and_its_non_manifold_edge_is_not_blamed():
+    box = load_mesh("box")
+    a, b = box.faces[0, 0], box.faces[0, 1]  # an edge of the box, now shared by three triangles
+    vertices = np.vstack([box.vertices, [[2.0, 2.0, 2.0]]])
+    fin = TriangleMesh(vertices, np.vstack([box.faces, [[a, b, 8]]]), name="fin")
+    assert fin.edge_counts == {"open": 3, "misoriented": 0, "non_manifold": 1}
+    assert fin.closure_problem() == (
+        "it is open: 3 boundary edges have an unmatched side (holes); non-manifold edges (1, shared by "
+        "more than two triangles) are not the problem"
+    )
 
 
 def test_inconsistently_wound_mesh_is_not_watertight():

@@ -300,8 +300,44 @@ def test_volume_samples_are_exactly_the_lattice_nodes_inside(device):
 
 def test_volume_sampling_rejects_an_open_mesh(device, sphere):
     opened = TriangleMesh(sphere.vertices, sphere.faces[1:], name="open_sphere")
-    with pytest.raises(MeshError, match="open_sphere: volume sampling needs a closed"):
+    with pytest.raises(MeshError, match="open_sphere: volume sampling needs a closed") as error:
         sample_volume(opened, 0.1, device=device)
+    assert "it is open: 3 boundary edges have an unmatched side (holes)" in str(error.value)
+    assert "inconsistent" not in str(error.value)
+
+
+def test_volume_sampling_tells_a_misoriented_mesh_from_an_open_one(device, sphere):
+    faces = sphere.faces.copy()
+    faces[0] = faces[0, ::-1]  # one triangle wound the wrong way: closed, but not oriented
+    flipped = TriangleMesh(sphere.vertices, faces, name="flipped_one")
+    with pytest.raises(
+        MeshError, match="flipped_one: .*3 edges join triangles wound in opposite senses"
+    ) as error:
+        sample_volume(flipped, 0.1, device=device)
+    assert "open" not in str(error.value).split("needs a closed")[1]
+
+
+def two_cubes_sharing_an_edge() -> TriangleMesh:
+    """Unit cubes [0,1]³ and [1,2]×[1,2]×[0,1], vertices merged: the edge x = y = 1 belongs to four
+    triangles, two walked each way. Closed and oriented, not manifold; volume 2."""
+    a = trimesh.creation.box(bounds=[[0, 0, 0], [1, 1, 1]])
+    b = trimesh.creation.box(bounds=[[1, 1, 0], [2, 2, 1]])
+    vertices = np.concatenate([a.vertices, b.vertices])
+    faces = np.concatenate([a.faces, b.faces + len(a.vertices)])
+    unique, inverse = np.unique(vertices.round(9), axis=0, return_inverse=True)
+    return TriangleMesh(unique, inverse.reshape(-1)[faces], name="two_cubes")
+
+
+def test_a_closed_non_manifold_mesh_is_volume_sampled(device):
+    mesh = two_cubes_sharing_an_edge()
+    assert mesh.edge_counts == {"open": 0, "misoriented": 0, "non_manifold": 1}
+    assert mesh.is_closed and not mesh.is_watertight
+    samples = sample_volume(mesh, 0.1, device=device)
+    assert samples.count == 2000  # every lattice node of both cubes, none in the empty quadrants
+    assert samples.volume_estimate == pytest.approx(mesh.volume) == pytest.approx(2.0)
+    inside_a = np.all(samples.points < 1.0, axis=1)
+    inside_b = (samples.points[:, 0] > 1.0) & (samples.points[:, 1] > 1.0)
+    assert (inside_a | inside_b).all() and inside_a.sum() == 1000
 
 
 def test_write_ply_round_trips_points_and_normals(tmp_path, device, bunny):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import logging
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -18,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, one_line
 
-__all__ = ["BUILTIN_MESHES", "MeshError", "TriangleMesh", "load_mesh"]
+__all__ = ["BUILTIN_MESHES", "MeshError", "TriangleMesh", "load_mesh", "resolve_mesh_source"]
 
 logger = logging.getLogger(__name__)
 
@@ -51,7 +52,7 @@ class MeshError(InputError):
     """A mesh source that cannot be used: missing file, unknown name, empty or invalid geometry."""
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class TriangleMesh:
     """An immutable triangle mesh with consistent outward winding expected for volume work.
 
@@ -115,6 +116,10 @@ class TriangleMesh:
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "faces", faces)
 
+    def __repr__(self) -> str:
+        # Short: a mesh stands in scene configs and error messages, where its arrays would not fit.
+        return f"TriangleMesh({self.name!r}, {self.vertex_count} vertices, {self.face_count} triangles)"
+
     @property
     def vertex_count(self) -> int:
         return int(self.vertices.shape[0])
@@ -149,7 +154,7 @@ class TriangleMesh:
         """Enclosed volume [m³] by the divergence theorem: sum over faces of A · (B x C) / 6.
 
         Exact for a closed, consistently wound mesh (positive when the normals point outwards);
-        meaningless for an open one — check :attr:`is_watertight` first.
+        meaningless for an open one — check :attr:`is_closed` first.
         """
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
@@ -168,11 +173,8 @@ class TriangleMesh:
 
     @cached_property
     def is_watertight(self) -> bool:
-        """Closed and consistently wound: every directed edge occurs once and its reverse once.
-
-        Stricter than "every edge has two faces": it also rejects a mesh whose neighbouring faces
-        disagree on orientation, which would break the inside test of volume sampling.
-        """
+        """Closed, consistently wound and manifold: every directed edge occurs once and its
+        reverse once. The strictest test; volume sampling needs only :attr:`is_closed`."""
         edges = self.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
         n = np.int64(self.vertex_count)
         keys = edges[:, 0] * n + edges[:, 1]
@@ -181,6 +183,60 @@ class TriangleMesh:
         if unique.size != keys.size:
             return False
         return bool(np.isin(reverse, unique, assume_unique=False).all())
+
+    @cached_property
+    def edge_counts(self) -> dict[str, int]:
+        """How the triangles meet along their edges (undirected edges, each counted once), from
+        the balance of each edge: how often it is walked one way minus the other way.
+
+        - ``"open"``: an odd balance, so one side is unmatched: the rim of a hole (an edge of one
+          triangle) or of a dangling sheet;
+        - ``"misoriented"``: an even balance other than 0: neighbours that disagree on which side
+          is outside;
+        - ``"non_manifold"``: edges of more than two triangles (scans and CAD exports have them
+          where parts touch); balanced ones do not open the surface.
+        """
+        edges = self.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+        forward = edges[:, 0] < edges[:, 1]
+        low = np.where(forward, edges[:, 0], edges[:, 1])
+        high = np.where(forward, edges[:, 1], edges[:, 0])
+        keys, inverse = np.unique(low * np.int64(self.vertex_count) + high, return_inverse=True)
+        uses = np.bincount(inverse, minlength=keys.size)
+        balance = np.bincount(inverse, weights=np.where(forward, 1, -1), minlength=keys.size).astype(np.int64)
+        return {
+            "open": int(np.count_nonzero(balance % 2)),
+            "misoriented": int(np.count_nonzero((balance != 0) & (balance % 2 == 0))),
+            "non_manifold": int(np.count_nonzero(uses > 2)),
+        }
+
+    @property
+    def is_closed(self) -> bool:
+        """Every edge is walked as often in one direction as in the other: a closed, consistently
+        wound surface, manifold or not. That is what the generalised winding number (Jacobson
+        et al. 2013) needs to be 1 inside and 0 outside, so volume sampling asks only this; an
+        edge shared by four faces, two each way, is fine."""
+        counts = self.edge_counts
+        return counts["open"] == 0 and counts["misoriented"] == 0
+
+    def closure_problem(self) -> str:
+        """Why the mesh is not closed, in words ("" when it is): open edges (holes) and
+        misoriented ones are told apart, with their counts, and non-manifold edges are said not
+        to be the problem."""
+        counts = self.edge_counts
+        problems = []
+        if counts["open"]:
+            problems.append(f"it is open: {counts['open']} boundary edges have an unmatched side (holes)")
+        if counts["misoriented"]:
+            problems.append(
+                f"{counts['misoriented']} edges join triangles wound in opposite senses (inconsistent "
+                "orientation)"
+            )
+        if problems and counts["non_manifold"]:
+            problems.append(
+                f"non-manifold edges ({counts['non_manifold']}, shared by more than two triangles) are not "
+                "the problem"
+            )
+        return "; ".join(problems)
 
     def to_trimesh(self):
         """The same geometry as a ``trimesh.Trimesh`` (no merging or repair)."""
@@ -195,18 +251,20 @@ def _face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def load_mesh(
-    source: str | Path,
+    source: str | Path | TriangleMesh | object,
     *,
     scale: float | Sequence[float] = 1.0,
     rotation: Sequence[float] = (0.0, 0.0, 0.0),
     translation: Sequence[float] = (0.0, 0.0, 0.0),
 ) -> TriangleMesh:
-    """Load a mesh file or build a built-in mesh, then place it.
+    """Load a mesh file, build a built-in mesh or take a mesh in memory, then place it.
 
     Args:
         source: a file path (OBJ, STL, PLY, GLB, GLTF, OFF via trimesh; USD/USDA/USDC/USDZ via pxr,
             optionally ``"file.usd:/prim/path"`` to pick one ``UsdGeom.Mesh``, else all meshes of the
-            stage are merged in world space), or one of :data:`BUILTIN_MESHES`.
+            stage are merged in world space; a relative path is resolved against the working
+            directory), one of :data:`BUILTIN_MESHES`, a :class:`TriangleMesh` or a
+            ``trimesh.Trimesh``.
         scale: uniform factor or per-axis (sx, sy, sz), applied first. A negative determinant
             mirrors the mesh; the winding is flipped so normals still point outwards.
         rotation: Euler angles [deg] about the fixed x, then y, then z axes (R = Rz Ry Rx),
@@ -231,12 +289,71 @@ def load_mesh(
         faces = faces[:, ::-1]
 
     mesh = TriangleMesh(vertices, faces, name)
-    if mesh.is_watertight and mesh.volume < 0.0:
+    if mesh.is_closed and mesh.volume < 0.0:
         logger.warning(
             "%s: closed mesh is wound inside out (volume %.6g); flipping its faces", name, mesh.volume
         )
         mesh = TriangleMesh(mesh.vertices, mesh.faces[:, ::-1], name)
     return mesh
+
+
+def as_triangle_mesh(value: object) -> TriangleMesh | None:
+    """``value`` as a :class:`TriangleMesh` if it is a mesh in memory (a TriangleMesh, or a
+    ``trimesh.Trimesh`` copied without merging or repair), else None."""
+    if isinstance(value, TriangleMesh):
+        return value
+    trimesh = sys.modules.get("trimesh")  # a Trimesh can only exist once trimesh is imported
+    if trimesh is not None and isinstance(value, trimesh.Trimesh):
+        name = str(value.metadata.get("file_name") or "trimesh")
+        return TriangleMesh(np.asarray(value.vertices), np.asarray(value.faces), name)
+    return None
+
+
+def resolve_mesh_source(source: str | Path, base: Path, rule: str = "the working directory") -> str:
+    """The mesh a ``mesh`` value names: a built-in name as it is, a file as its absolute path
+    (a relative path joined to ``base``; a USD ``:/prim/path`` suffix kept).
+
+    A built-in name loses to a file of that name in ``base``, as it always has to one in the
+    working directory. ``rule`` says in messages what ``base`` is ("the scene file's folder").
+
+    Raises:
+        MeshError: a NUL byte, an unknown built-in name, or a file that does not exist (the
+            message names the resolved path and the rule).
+    """
+    text = str(source)
+    if "\x00" in text:
+        raise MeshError("the mesh path contains a NUL byte; expected a file path or a built-in mesh name")
+    base = Path(base)
+    prim = ""
+    match = _USD_PRIM_PATTERN.match(text)
+    if match and not _exists(base / text):
+        text, prim = match.group("file"), ":" + match.group("prim")
+    path = Path(text)
+    resolved = path if path.is_absolute() else base / path
+    if _exists(resolved):
+        return str(resolved) + prim
+    if isinstance(source, str) and not prim and text.lower() in BUILTIN_MESHES:
+        return text
+    looks_like_file = path.suffix != "" or "/" in text or "\\" in text or bool(prim)
+    if isinstance(source, str) and not looks_like_file:
+        hint = difflib.get_close_matches(text.lower(), BUILTIN_MESHES, n=1)
+        suggestion = f" Did you mean '{hint[0]}'?" if hint else ""
+        raise MeshError(
+            f"unknown mesh '{text}': not a file and not a built-in mesh; expected a file path or one of "
+            f"{', '.join(BUILTIN_MESHES)}.{suggestion}"
+        )
+    shown = str(resolved) if len(str(resolved)) <= 300 else str(resolved)[:300] + "…"
+    where = "" if path.is_absolute() else f" (a relative mesh path is resolved against {rule})"
+    raise MeshError(f"mesh file not found: {shown}{where}")
+
+
+def _exists(path: Path) -> bool:
+    """``path.exists()``, with a name too long for the file system (or otherwise unusable)
+    counted as absent rather than raised."""
+    try:
+        return path.exists()
+    except (OSError, ValueError):
+        return False
 
 
 def _vector3(argument: str, value: float | Sequence[float]) -> np.ndarray:
@@ -267,28 +384,26 @@ def _placement_matrix(scale: float | Sequence[float], rotation: Sequence[float])
     return rot_z @ rot_y @ rot_x @ np.diag(factors)
 
 
-def _read_source(source: str | Path) -> tuple[np.ndarray, np.ndarray, str]:
-    """(vertices, faces, name) from a file path or a built-in name."""
-    text = str(source)
-    if isinstance(source, str) and text.lower() in BUILTIN_MESHES and not Path(text).exists():
-        return _builtin(text.lower())
+def _read_source(source) -> tuple[np.ndarray, np.ndarray, str]:
+    """(vertices, faces, name) from a mesh in memory, a built-in name or a file path (relative
+    to the working directory)."""
+    mesh = as_triangle_mesh(source)
+    if mesh is not None:
+        return np.array(mesh.vertices), np.array(mesh.faces), mesh.name
+    if not isinstance(source, str | Path):
+        raise MeshError(
+            f"mesh source of type {type(source).__name__}: expected a file path, a built-in mesh name, "
+            "a TriangleMesh or a trimesh.Trimesh"
+        )
+    resolved = resolve_mesh_source(source, Path.cwd())
+    if resolved == str(source) and isinstance(source, str) and source.lower() in BUILTIN_MESHES:
+        return _builtin(source.lower())
 
     prim_path = None
-    match = _USD_PRIM_PATTERN.match(text)
-    if match and not Path(text).exists():
-        text, prim_path = match.group("file"), match.group("prim")
-    path = Path(text)
-
-    if not path.exists():
-        looks_like_file = path.suffix != "" or "/" in text or "\\" in text
-        if isinstance(source, str) and not looks_like_file:
-            hint = difflib.get_close_matches(text.lower(), BUILTIN_MESHES, n=1)
-            suggestion = f" Did you mean '{hint[0]}'?" if hint else ""
-            raise MeshError(
-                f"unknown mesh '{text}': not a file and not a built-in mesh; expected a file path or one of "
-                f"{', '.join(BUILTIN_MESHES)}.{suggestion}"
-            )
-        raise MeshError(f"mesh file not found: {path}")
+    match = _USD_PRIM_PATTERN.match(resolved)
+    if match and not _exists(Path(resolved)):
+        resolved, prim_path = match.group("file"), match.group("prim")
+    path = Path(resolved)
     if path.is_dir():
         raise MeshError(f"mesh source {path} is a directory; expected a mesh file")
 
@@ -337,14 +452,34 @@ def _builtin(name: str) -> tuple[np.ndarray, np.ndarray, str]:
 def _read_trimesh(path: Path) -> tuple[np.ndarray, np.ndarray, str]:
     import trimesh
 
+    kind = path.suffix.lower().lstrip(".").upper()
     try:
-        loaded = trimesh.load_mesh(str(path))
+        # process=False: trimesh's processing silently drops vertices with NaN/Inf coordinates
+        # and the faces that use them (a tetrahedron with one NaN corner keeps 1 of its 4 faces),
+        # so the raw data is checked first and processed after.
+        loaded = trimesh.load_mesh(str(path), process=False)
+    except (ImportError, UnicodeError):
+        # Text formats whose bytes are not UTF-8 make trimesh guess the encoding with an optional
+        # package; either way the file is not a mesh we can read.
+        raise MeshError(
+            f"{path}: not a readable {kind} file (its bytes are not text trimesh can decode)"
+        ) from None
     except Exception as error:  # trimesh raises many types for malformed files
-        raise MeshError(f"{path}: could not be read as a mesh ({type(error).__name__}: {error})") from error
+        detail = one_line(str(error))[:200] or type(error).__name__
+        raise MeshError(f"{path}: not a readable {kind} file ({detail})") from None
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(f"{path}: holds no triangle mesh (got {type(loaded).__name__}); expected triangles")
     if len(loaded.faces) == 0:
         raise MeshError(f"{path}: the mesh is empty (0 triangles); expected at least one triangle")
+    vertices = np.asarray(loaded.vertices, dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
+    if bad.size:
+        first = int(bad[0])
+        raise MeshError(
+            f"{path}: {bad.size} of {len(vertices)} vertices have NaN or Inf coordinates (first: vertex "
+            f"{first}, counting from 0, = {vertices[first].tolist()}); expected finite positions"
+        )
+    loaded.process()
     # Texture seams and split normals duplicate vertices; merge them so the topology (and hence
     # the watertightness) is that of the surface, not of its UV layout.
     loaded.merge_vertices(merge_tex=True, merge_norm=True)

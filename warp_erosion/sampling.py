@@ -271,12 +271,19 @@ def sample_volume_points(mesh: TriangleMesh, spacing: float, *, device: wp.Devic
     box. A node is kept when its generalised winding number is above 0.5
     (``wp.mesh_query_point_sign_winding_number``); the flags are compacted on the device with an
     exclusive prefix sum (``wp.utils.array_scan``).
+
+    The mesh must be closed (:attr:`~warp_erosion.mesh.TriangleMesh.is_closed`), not manifold:
+    the winding number is an integer off the surface whenever every edge is walked equally often
+    each way, so an edge shared by four faces (common where scanned or modelled parts touch) is
+    handled (two cubes sharing an edge sample to exactly their volume, tests/test_sampling.py; issue 15
+    reports a 50k-triangle scan with 16 such edges within 0.2% of its volume).
     """
     spacing = _positive_spacing(spacing)
-    if not mesh.is_watertight:
+    problem = mesh.closure_problem()
+    if problem:
         raise MeshError(
-            f"{mesh.name}: volume sampling needs a closed, consistently wound (watertight) mesh, and this "
-            "one has open or mismatched edges; repair it (e.g. trimesh.repair.fill_holes) or sample its "
+            f"{mesh.name}: volume sampling needs a closed, consistently wound mesh, and {problem}; "
+            "repair it (e.g. trimesh.repair.fill_holes, trimesh.repair.fix_winding) or sample its "
             "surface instead"
         )
     device = wp.get_device(device)
@@ -337,7 +344,8 @@ def sample_volume(mesh: TriangleMesh, spacing: float, *, device: wp.DeviceLike =
 
     Raises:
         ValueError: ``spacing`` not a positive number, or a lattice too large.
-        MeshError: the mesh is not watertight (the inside test needs a closed surface).
+        MeshError: the mesh is open or inconsistently wound (the inside test needs a closed
+            surface); the message says which, with the number of edges.
     """
     points = sample_volume_points(mesh, spacing, device=device).numpy().reshape(-1, 3)
     spacing = float(spacing)

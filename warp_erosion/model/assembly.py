@@ -1,7 +1,9 @@
 """Particle assembly: a validated scene configuration and its placed meshes made into the
 particles a simulation starts from.
 
-This is the model side of building a scene: it samples the meshes (``sampling.py``), finds each
+This is the model side of building a scene: before anything is sampled it estimates the scene's
+particle count and memory from the block volumes and the meshes (:func:`check_scene_size`) and
+refuses overlapping fluid blocks; then it samples the meshes (``sampling.py``), finds each
 solid sample's depth below its surface and its outward normal (``kernels/solids.py``), removes fluid
 that overlaps a solid (a neighbour-grid proximity test, ``neighbours.py``) and gives every particle
 its mass. :class:`~warp_erosion.scene.Scene` reads the configuration and loads the meshes, then
@@ -14,8 +16,10 @@ tests depend on it.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +29,7 @@ from ..config import FluidBlock, FluidConfig, SceneConfig, SceneError, SolidConf
 from ..kernels import neighbours as k_neighbours
 from ..kernels import solids as k_solids
 from ..mesh import MeshError, TriangleMesh
-from ..neighbours import NeighbourGrid
+from ..neighbours import NeighbourGrid, grid_shape
 from ..sampling import sample_surface, sample_volume
 from .state import FLUID, SOLID, ParticleSet
 
@@ -35,19 +39,26 @@ __all__ = [
     "PlacedMesh",
     "SolidObject",
     "assemble_particles",
+    "check_block_overlaps",
     "check_particle_count",
+    "check_scene_size",
+    "device_memory_bytes",
+    "estimated_particle_counts",
     "fluid_particle_mass",
     "fluid_particles",
     "lattice_in_block",
     "poly6_lattice_sum",
     "solid_particles",
+    "solver_bytes_per_particle",
+    "solver_memory_bytes",
 ]
 
 log = logging.getLogger(__name__)
 
 MAX_PARTICLES = 20_000_000
-"""Most particles (or solid samples) one block or object may produce: 1.6e7 particles ran on an
-H100 at ~185 B each; beyond this a scene is refused before anything is allocated."""
+"""Most particles a scene may hold, fluid and solid samples of every block and object together
+(1.6e7 ran on an H100); beyond this a scene is refused before anything is sampled. Each block or
+object on its own is also held to it, since its sampling lattice is allocated whole."""
 
 
 @dataclass(frozen=True)
@@ -133,6 +144,198 @@ def check_particle_count(count: float, where: str, what: str) -> None:
         )
 
 
+# --------------------------------------------------------------------------------------------
+# Size and memory, before anything is sampled
+# --------------------------------------------------------------------------------------------
+
+
+@functools.cache
+def _grid_bytes_per_particle() -> int:
+    """Bytes per particle of the neighbour grid's per-particle arrays, read off a small grid of
+    one cell on the CPU (so the count follows :class:`NeighbourGrid` as it is)."""
+    n = 64
+    grid = NeighbourGrid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 2.0, n, "cpu")
+    arrays = [a for a in vars(grid).values() if isinstance(a, wp.array) and a.shape == (n,)]
+    return sum(a.capacity for a in arrays) // n
+
+
+def solver_bytes_per_particle(smoothing_ratio: float) -> int:
+    """Device bytes the solver allocates per particle at ``smoothing_ratio`` = h / spacing,
+    from its layout: every field of :data:`~warp_erosion.kernels.fields.FIELDS`, the frame
+    reorder's copy of the persistent ones, the neighbour grid's per-particle arrays, and the
+    packed scratch of :class:`~warp_erosion.kernels.model.Packed` with its neighbour lists
+    (``default_list_capacity`` int32 entries a particle). 532 B at h = 2 spacings, where the
+    bench measures 535 B with the grid's cells (docs/performance.md)."""
+    from ..kernels.fields import FIELDS
+    from ..kernels.model import Packed
+    from ..passes.workspace import default_list_capacity
+
+    size = wp.types.type_size_in_bytes
+    fields = sum(size(f.dtype) for f in FIELDS)
+    reorder = sum(size(f.dtype) for f in FIELDS if f.persistent)
+    lists = default_list_capacity(smoothing_ratio)
+    packed = sum(
+        size(v.type.dtype) * (lists if name == "neighbours" else 1) for name, v in Packed.vars.items()
+    )
+    return fields + reorder + packed + _grid_bytes_per_particle()
+
+
+def solver_memory_bytes(count: float, config: SceneConfig) -> float:
+    """Device bytes for ``count`` particles of ``config``: :func:`solver_bytes_per_particle`
+    each, and two int32 per cell of the neighbour grid over the domain at cells of h/2 (the
+    finer of the solver's defaults; the grid caps its cells per particle, :func:`grid_shape`)."""
+    h = config.fluid.smoothing_length
+    _, dims = grid_shape(config.domain.lower, config.domain.upper, 0.5 * h, int(min(count, 2**62)))
+    return count * solver_bytes_per_particle(config.fluid.smoothing_ratio) + 8.0 * math.prod(dims)
+
+
+def device_memory_bytes(device) -> int:
+    """Total memory of ``device``: the GPU's for CUDA, the host's RAM for the CPU (0 where the
+    platform does not say, and then nothing is checked against it)."""
+    device = wp.get_device(device)
+    if device.is_cuda:
+        return int(device.total_memory)
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return 0
+
+
+def _mesh_count(mesh: TriangleMesh, spacing: float) -> float:
+    """Lattice nodes inside a mesh: its enclosed volume / spacing³ when it is closed (what the
+    sampler gives, to a few per cent), else the nodes of its bounding box."""
+    with np.errstate(all="ignore"):
+        if mesh.is_closed:
+            return abs(mesh.volume) / spacing**3
+        return float(np.prod(np.ceil(np.ptp(mesh.bounds, axis=0) / spacing) + 1))
+
+
+def estimated_particle_counts(
+    config: SceneConfig, meshes: dict[str, PlacedMesh]
+) -> list[tuple[str, str, float, float]]:
+    """(location, spacing key, spacing, estimated count) of every block and solid, from their
+    volumes (areas for surface sampling) over the spacing, before anything is sampled. Fluid
+    that a solid displaces is counted: an upper bound where they overlap."""
+    fluid = config.fluid
+    s = fluid.spacing
+    out = []
+    for k, block in enumerate(fluid.block):
+        where = f"[fluid.block][{k}]"
+        if block.shape == "box":
+            extent = [(hi - lo) / s for lo, hi in zip(block.lower, block.upper, strict=True)]
+            count = math.prod(max(0.0, math.floor(e + 1e-6)) for e in extent)
+        elif block.shape == "sphere":
+            count = 4.0 / 3.0 * math.pi * (block.radius / s) ** 3
+        else:
+            count = _mesh_count(meshes[where].mesh, s)
+        out.append((where, "[fluid].spacing", s, float(count)))
+    for k, solid in enumerate(config.solid):
+        where = f"[solid][{k}]"
+        spacing = solid.spacing or s
+        key = f"{where}.spacing" if solid.spacing else "[fluid].spacing"
+        mesh = meshes[where].mesh
+        count = (
+            _mesh_count(mesh, spacing) if solid.sampling == "volume" else math.ceil(mesh.area / spacing**2)
+        )
+        out.append((where, key, spacing, float(count)))
+    return out
+
+
+def check_scene_size(config: SceneConfig, meshes: dict[str, PlacedMesh], device=None) -> None:
+    """Refuse a scene whose particles, all blocks and objects together, would exceed
+    :data:`MAX_PARTICLES` or the memory of ``device`` (:func:`solver_memory_bytes` against
+    :func:`device_memory_bytes`), before anything is sampled. The message blames the spacing of
+    the largest part."""
+    counts = estimated_particle_counts(config, meshes)
+    total = sum(c[3] for c in counts)
+    largest = sorted(counts, key=lambda c: -c[3])
+    _, key, spacing, _ = largest[0]
+    parts = ", ".join(f"{where} ~{count:.3g}" for where, _, _, count in largest[:3])
+    if not total <= MAX_PARTICLES:  # also catches inf and NaN
+        raise SceneError(
+            f"{key} = {spacing!r}: the scene would hold ~{total:.3g} particles ({parts}), more than the "
+            f"limit of {MAX_PARTICLES:.3g}; use a larger spacing, or smaller blocks and objects"
+        )
+    device = wp.get_device(device)
+    need, have = solver_memory_bytes(total, config), device_memory_bytes(device)
+    if have and need > have:
+        per = solver_bytes_per_particle(config.fluid.smoothing_ratio)
+        raise SceneError(
+            f"{key} = {spacing!r}: the scene's ~{total:.3g} particles ({parts}) need ~{need / 2**30:.3g} GiB "
+            f"on {device} ({per} B each), more than its {have / 2**30:.3g} GiB; use a larger spacing, or "
+            "smaller blocks and objects"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Overlapping fluid blocks
+# --------------------------------------------------------------------------------------------
+
+
+def _box_sphere_overlap(box: FluidBlock, sphere: FluidBlock) -> bool:
+    nearest = [min(max(c, lo), hi) for c, lo, hi in zip(sphere.center, box.lower, box.upper, strict=True)]
+    return math.dist(nearest, sphere.center) < sphere.radius
+
+
+def _regions_overlap(a: FluidBlock, b: FluidBlock) -> bool:
+    """Whether two box or sphere blocks share volume (touching faces do not)."""
+    if a.shape == "box" and b.shape == "box":
+        return all(
+            max(al, bl) < min(au, bu)
+            for al, au, bl, bu in zip(a.lower, a.upper, b.lower, b.upper, strict=True)
+        )
+    if a.shape == "sphere" and b.shape == "sphere":
+        return math.dist(a.center, b.center) < a.radius + b.radius
+    return _box_sphere_overlap(a, b) if a.shape == "box" else _box_sphere_overlap(b, a)
+
+
+def _overlap_error(i: int, j: int, blocks: list[FluidBlock]) -> SceneError:
+    return SceneError(
+        f"[fluid.block][{j}] ({blocks[j].shape}) overlaps [fluid.block][{i}] ({blocks[i].shape}): the "
+        "particles of both would fill the shared region twice over and blow up in the first steps; "
+        "blocks may touch but not overlap, so move or shrink one"
+    )
+
+
+def check_block_overlaps(config: SceneConfig) -> None:
+    """Refuse box and sphere blocks that overlap, from their shapes alone (mesh blocks are
+    checked once their lattices exist, in :func:`fluid_particles`)."""
+    blocks = config.fluid.block
+    for j in range(len(blocks)):
+        for i in range(j):
+            if "mesh" not in (blocks[i].shape, blocks[j].shape) and _regions_overlap(blocks[i], blocks[j]):
+                raise _overlap_error(i, j, blocks)
+
+
+def _inside_block(points: np.ndarray, block: FluidBlock, mesh: PlacedMesh | None, device) -> np.ndarray:
+    """Which ``points`` lie strictly inside the block's region (a mesh: winding number > 0.5)."""
+    if block.shape == "box":
+        return np.all((points > np.asarray(block.lower)) & (points < np.asarray(block.upper)), axis=1)
+    if block.shape == "sphere":
+        return np.sum((points - np.asarray(block.center)) ** 2, axis=1) < block.radius**2
+    return _inside_mesh(points, mesh.mesh, device)
+
+
+def _check_mesh_block_overlaps(config: SceneConfig, lattices: list[np.ndarray], meshes, device) -> None:
+    """Refuse a mesh block whose particles lie inside another block, or the other's inside it."""
+    blocks = config.fluid.block
+    for j in range(len(blocks)):
+        for i in range(j):
+            if "mesh" not in (blocks[i].shape, blocks[j].shape):
+                continue
+            mesh_i, mesh_j = (meshes.get(f"[fluid.block][{k}]") for k in (i, j))
+            if (
+                _inside_block(lattices[j], blocks[i], mesh_i, device).any()
+                or _inside_block(lattices[i], blocks[j], mesh_j, device).any()
+            ):
+                raise _overlap_error(i, j, blocks)
+
+
+# --------------------------------------------------------------------------------------------
+# Particles
+# --------------------------------------------------------------------------------------------
+
+
 def lattice_in_block(
     block: FluidBlock, spacing: float, device=None, where: str = "", mesh: PlacedMesh | None = None
 ) -> np.ndarray:
@@ -195,15 +398,21 @@ def fluid_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], device=N
     fluid = config.fluid
     lower = np.asarray(config.domain.lower)
     upper = np.asarray(config.domain.upper)
+    lattices = [
+        lattice_in_block(
+            block, fluid.spacing, device, f"[fluid.block][{k}]", meshes.get(f"[fluid.block][{k}]")
+        )
+        for k, block in enumerate(fluid.block)
+    ]
+    _check_mesh_block_overlaps(config, lattices, meshes, device)
     parts = []
-    for k, block in enumerate(fluid.block):
+    for k, (block, pts) in enumerate(zip(fluid.block, lattices, strict=True)):
         where = f"[fluid.block][{k}]"
-        pts = lattice_in_block(block, fluid.spacing, device, where, meshes.get(where))
         if len(pts) == 0:
             if block.shape == "sphere":
                 size = f"radius {block.radius} m"
             elif block.shape == "box":
-                size = f"size {list(np.subtract(block.upper, block.lower))} m"
+                size = f"size {np.subtract(block.upper, block.lower).tolist()} m"
             else:
                 size = f"mesh {block.mesh!r} at scale {block.scale}"
             raise SceneError(
@@ -310,6 +519,27 @@ def solid_particles(
     return ParticleSet.concatenate(parts), objects
 
 
+def _inside_mesh(points: np.ndarray, mesh: TriangleMesh, device, x: wp.array | None = None) -> np.ndarray:
+    """Which ``points`` (or the device array ``x`` of them) lie inside ``mesh``: generalised
+    winding number above 0.5 (``kernels/solids.py``)."""
+    if x is None:
+        x = wp.array(np.asarray(points, np.float32), dtype=wp.vec3, device=device)
+    wmesh = wp.Mesh(
+        points=wp.array(mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
+        indices=wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+        support_winding_number=True,
+    )
+    flag = wp.zeros(len(points), dtype=wp.int32, device=device)
+    if len(points):
+        wp.launch(
+            k_solids.flag_inside_mesh,
+            len(points),
+            [wmesh.id, x, float(2.0 * mesh.bounding_box_diagonal), flag],
+            device=device,
+        )
+    return flag.numpy() != 0
+
+
 def _remove_fluid_in_solids(
     fluid: ParticleSet, solids: list[SolidObject], solid_points: np.ndarray, spacing: float, device
 ) -> ParticleSet:
@@ -318,20 +548,9 @@ def _remove_fluid_in_solids(
         return fluid
     x = wp.array(fluid.positions, dtype=wp.vec3, device=device)
     keep = np.ones(len(fluid), bool)
-    flag = wp.zeros(len(fluid), dtype=wp.int32, device=device)
     for obj in solids:
-        wmesh = wp.Mesh(
-            points=wp.array(obj.mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
-            indices=wp.array(obj.mesh.faces.reshape(-1), dtype=wp.int32, device=device),
-            support_winding_number=True,
-        )
-        wp.launch(
-            k_solids.flag_inside_mesh,
-            len(fluid),
-            [wmesh.id, x, float(2.0 * obj.mesh.bounding_box_diagonal), flag],
-            device=device,
-        )
-        keep &= flag.numpy() == 0
+        keep &= ~_inside_mesh(fluid.positions, obj.mesh, device, x)
+    flag = wp.zeros(len(fluid), dtype=wp.int32, device=device)
     radius = 0.9 * spacing
     grid = NeighbourGrid.around(solid_points, radius, device)
     others = wp.array(solid_points.astype(np.float32), dtype=wp.vec3, device=device)
@@ -346,7 +565,10 @@ def assemble_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], devic
     """The initial particles of a validated ``config``: the fluid blocks, minus what overlaps a
     solid, then every solid's samples. ``meshes`` holds the placed mesh of every mesh block and
     every solid under its key (``"[fluid.block][k]"``, ``"[solid][k]"``); ``device`` runs the
-    sampling and the proximity tests."""
+    sampling and the proximity tests, and is the device whose memory the scene must fit. The
+    size and overlap checks run before anything is sampled."""
+    check_scene_size(config, meshes, device)
+    check_block_overlaps(config)
     fluid = fluid_particles(config, meshes, device)
     fluid_mass = fluid_particle_mass(config.fluid)
     solids, objects = solid_particles(config, meshes, fluid_mass, 0, device)

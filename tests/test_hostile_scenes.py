@@ -1,0 +1,346 @@
+"""A hostile corpus: scenes written to break the loader (issue 15), each refused while it loads,
+before anything is sampled or simulated, with one line that names the key.
+
+Every case is a scene dict and the start of the message it must give; a few go through the CLI as
+files (exit 2, one ``error:`` line on stderr). The checks that need the meshes or the device (size,
+memory, overlaps) run in :class:`~warp_erosion.scene.Scene`, the rest already in
+:func:`~warp_erosion.config.load_scene_config`.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+
+from warp_erosion.config import SceneError, load_scene_config
+from warp_erosion.errors import InputError
+from warp_erosion.kernels import fields
+from warp_erosion.model import assembly
+from warp_erosion.scene import Scene, flow_speed_warnings
+
+BOX = {"lower": [0.0, 0.0, 0.0], "upper": [0.1, 0.1, 0.1]}
+FLUID = {"block": [BOX]}
+
+
+def _scene(**tables) -> dict:
+    return {"fluid": FLUID, **tables}
+
+
+def _solid(**solid) -> dict:
+    return _scene(solid=[{"mesh": "sphere", "scale": 0.05, "translation": [0.5, 0.5, 0.5], **solid}])
+
+
+def refusal(data: dict) -> str:
+    """The one-line message with which loading ``data`` (config, then Scene on the CPU) fails."""
+    with pytest.raises(InputError) as info:
+        Scene(load_scene_config(data), device="cpu")
+    message = str(info.value)
+    assert "\n" not in message and "np.float" not in message and "Traceback" not in message
+    return message
+
+
+# name -> (scene, regex the message must start with)
+CORPUS: dict[str, tuple[dict, str]] = {
+    # Names never steer a path out of the output folder.
+    "name escapes the folder": (
+        {"name": "../../escape", "fluid": FLUID},
+        r'name = "\.\./\.\./escape": contains a path separator',
+    ),
+    "name is ..": ({"name": "..", "fluid": FLUID}, r'name = "\.\.": contains "\.\."'),
+    "name has a NUL": ({"name": "a\x00b", "fluid": FLUID}, r"name = 'a\\x00b': contains a NUL byte"),
+    "name has a line break": ({"name": "a\nb", "fluid": FLUID}, r"name = 'a\\nb': contains a control"),
+    "name of 300 characters": ({"name": "n" * 300, "fluid": FLUID}, r'name = "n+…": is 300 characters long'),
+    "empty name": ({"name": "", "fluid": FLUID}, r'name = "": is empty'),
+    "usd file outside": (_scene(output={"usd": "../../x.usdc"}), r"\[output\]\.usd = .*path separator"),
+    "animation outside": (
+        _scene(render={"animation": "/tmp/a.gif"}),
+        r"\[render\]\.animation = .*path separator",
+    ),
+    "solid name outside": (_solid(name="../bunny"), r"\[solid\]\[0\]\.name = .*path separator"),
+    "solid name from a long mesh name": (
+        _solid(mesh="m" * 300 + ".obj"),
+        r"\[solid\]\[0\]\.name: the default name .* taken from \[solid\]\[0\]\.mesh",
+    ),
+    "NUL in the output directory": (
+        _scene(output={"directory": "out\x00put"}),
+        r"\[output\]\.directory = .*NUL",
+    ),
+    # Render and output options, checked before anything runs.
+    "image of 200000 pixels a side": (
+        _scene(render={"width": 200000}),
+        r"\[render\]\.width = 200000: expected a value ≤ 16384",
+    ),
+    "image of 16384 x 16384": (
+        _scene(render={"width": 16384, "height": 16384}),
+        r"\[render\]\.width = 16384: a 16384×16384 image",
+    ),
+    "eye on the default target": (
+        _scene(render={"eye": [0.5, 0.5, 0.5]}),
+        r"\[render\]\.eye = .*sits on the domain centre",
+    ),
+    "eye on the target": (
+        _scene(render={"eye": [1, 2, 3], "target": [1, 2, 3]}),
+        r"\[render\]\.eye = .*sits on \[render\]\.target",
+    ),
+    "eye straight above": (_scene(render={"eye": [0.5, 3.0, 0.5]}), r"\[render\]\.eye = .*along the Y axis"),
+    "no light direction": (_scene(render={"light": [0, 0, 0]}), r"\[render\]\.light = .*non-zero"),
+    "animation not a gif": (
+        _scene(render={"animation": "anim.xyz"}),
+        r'\[render\]\.animation = "anim\.xyz": expected a file name ending in \.gif',
+    ),
+    "animation too large to hold": (
+        _scene(simulation={"frames": 5000}, render={"animation": "a.gif", "width": 1920, "height": 1080}),
+        r'\[render\]\.animation = "a\.gif": 5001 frames of 1920×1080',
+    ),
+    "usd of another format": (
+        _scene(output={"usd": "scene.abc"}),
+        r'\[output\]\.usd = "scene\.abc": expected a file name ending in \.usdc',
+    ),
+    # Numbers that float32 cannot hold, and derived quantities that overflow it.
+    "velocity beyond float32": (
+        {"fluid": {"block": [{**BOX, "velocity": [1e39, 0, 0]}]}},
+        r"\[fluid\.block\]\[0\]\.velocity = \[1e\+39, 0, 0\]: expected numbers that float32",
+    ),
+    "velocity above max_speed": (
+        {"fluid": {"block": [{**BOX, "velocity": [0, -150, 0]}]}},
+        r"\[fluid\.block\]\[0\]\.velocity = .*exceeds \[simulation\]\.max_speed",
+    ),
+    "stiffness beyond float32": (
+        {"fluid": {**FLUID, "eos": "ideal_gas", "stiffness": 1e39}},
+        r"\[fluid\]\.stiffness = 1e\+39: expected a number that float32",
+    ),
+    "stiffness times density": (
+        {"fluid": {**FLUID, "eos": "ideal_gas", "stiffness": 1e37}},
+        r"\[fluid\]\.stiffness = 1e\+37: stiffness × ρ0",
+    ),
+    "sound speed squared": (
+        {"fluid": {**FLUID, "sound_speed": 1e30}},
+        r"\[fluid\]\.sound_speed = 1e\+30: c² = 1e\+60 does not fit in float32",
+    ),
+    "Tait stiffness": (
+        {"fluid": {**FLUID, "sound_speed": 5e18}},
+        r"\[fluid\]\.sound_speed = 5e\+18: ρ0 c²/7",
+    ),
+    "erosion rate beyond float32": (
+        _solid(erosion_rate=1e39),
+        r"\[solid\]\[0\]\.erosion_rate = 1e\+39: expected a number that float32",
+    ),
+    "erosion rate times stress times dt": (
+        _solid(erosion_rate=1e38),
+        r"\[solid\]\[0\]\.erosion_rate = 1e\+38: erosion_rate × τ × dt",
+    ),
+    "frame time": (_scene(simulation={"fps": 1e-40}), r"\[simulation\]\.fps = 1e-40: the frame time 1/fps"),
+    "integer beyond float64": (
+        {"fluid": {**FLUID, "spacing": 10**400}},
+        r"\[fluid\]\.spacing = 1000+…: expected a number that float32 can hold",
+    ),
+    "value float32 flushes to zero": (
+        _scene(domain={"restitution": 1e-50}),
+        r"\[domain\]\.restitution = 1e-50: expected a number that float32",
+    ),
+    # Overlapping blocks.
+    "two overlapping boxes": (
+        {"fluid": {"block": [BOX, {"lower": [0.05, 0.0, 0.0], "upper": [0.2, 0.1, 0.1]}]}},
+        r"\[fluid\.block\]\[1\] \(box\) overlaps \[fluid\.block\]\[0\] \(box\)",
+    ),
+    "two identical boxes": (
+        {"fluid": {"block": [BOX, BOX]}},
+        r"\[fluid\.block\]\[1\] \(box\) overlaps \[fluid\.block\]\[0\]",
+    ),
+    "a sphere in a box": (
+        {"fluid": {"block": [BOX, {"shape": "sphere", "center": [0.15, 0.05, 0.05], "radius": 0.06}]}},
+        r"\[fluid\.block\]\[1\] \(sphere\) overlaps \[fluid\.block\]\[0\] \(box\)",
+    ),
+    "a mesh block in a box": (
+        {
+            "fluid": {
+                "block": [
+                    {"lower": [0, 0, 0], "upper": [0.4, 0.4, 0.4]},
+                    {"shape": "mesh", "mesh": "sphere", "scale": 0.1, "translation": [0.3, 0.3, 0.3]},
+                ]
+            }
+        },
+        r"\[fluid\.block\]\[1\] \(mesh\) overlaps \[fluid\.block\]\[0\] \(box\)",
+    ),
+    # Messages keep their limits and say what is wrong.
+    "optional spacing below its limit": (
+        _solid(spacing=-0.01),
+        r"\[solid\]\[0\]\.spacing = -0\.01: expected a number > 0$",
+    ),
+    "time step of zero": (
+        _scene(simulation={"time_step": 0.0}),
+        r'\[simulation\]\.time_step = 0\.0: expected a number > 0 or "auto"$',
+    ),
+    "box too small, sizes as plain numbers": (
+        {"fluid": {"block": [{"lower": [0, 0, 0], "upper": [0.01, 0.01, 0.01]}]}},
+        r"\[fluid\.block\]\[0\]: the box \(size \[0\.01, 0\.01, 0\.01\] m\) holds no particle",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CORPUS))
+def test_a_hostile_scene_is_refused_naming_its_key(case):
+    data, expected = CORPUS[case]
+    message = refusal(data)
+    assert re.match(expected, message), message
+
+
+def test_touching_blocks_are_not_an_overlap():
+    data = {"fluid": {"block": [BOX, {"lower": [0.1, 0.0, 0.0], "upper": [0.2, 0.1, 0.1]}]}}
+    assert Scene(load_scene_config(data), device="cpu").fluid_particle_count == 250
+
+
+def test_ten_blocks_over_the_total_cap_are_refused_before_sampling():
+    # Each block alone (1.46e7 particles) is under the cap of 2e7; together they are 7.3 times it.
+    blocks = [{"lower": [0.12 * k, 0.0, 0.0], "upper": [0.12 * k + 0.1, 0.1, 1.46]} for k in range(10)]
+    data = {"domain": {"upper": [1.2, 1.0, 1.5]}, "fluid": {"spacing": 0.001, "block": blocks}}
+    start = time.perf_counter()
+    message = refusal(data)
+    assert time.perf_counter() - start < 5.0  # nothing of that size was built
+    assert message.startswith("[fluid].spacing = 0.001: the scene would hold ~1.46e+08 particles")
+    assert "more than the limit of 2e+07" in message
+
+
+def test_a_solid_sampled_too_finely_is_blamed_on_its_own_spacing():
+    # 0.6 m ball at 1 mm: ~1.1e8 samples; only the solid's spacing is at fault.
+    message = refusal(_solid(scale=0.3, spacing=0.001))
+    assert re.match(r"\[solid\]\[0\]\.spacing = 0\.001: the scene would hold ~1\.1\de\+08 particles", message)
+
+
+def test_a_scene_larger_than_the_device_memory_is_refused(monkeypatch):
+    monkeypatch.setattr(assembly, "device_memory_bytes", lambda device: 2**20)  # a 1 MiB device
+    message = refusal({"fluid": {"spacing": 0.005, "block": [BOX]}})
+    assert re.match(
+        r"\[fluid\]\.spacing = 0\.005: the scene's ~8e\+03 particles .* need ~0\.00[45]\d* GiB on cpu",
+        message,
+    )
+    assert "(532 B each)" in message and "more than its 0.000977 GiB" in message
+
+
+def test_solver_bytes_per_particle_match_the_measured_layout():
+    # docs/performance.md: 535 B per particle measured (arrays the solver holds, neighbour grid
+    # included) at h = 2 spacings; the estimate leaves out only the grid's cells.
+    assert assembly.solver_bytes_per_particle(2.0) == pytest.approx(535, rel=0.01)
+    # Longer neighbour lists at h = 3 spacings: 4 B × (176 - 56) entries more.
+    assert assembly.solver_bytes_per_particle(3.0) - assembly.solver_bytes_per_particle(2.0) == 4 * 120
+
+
+def test_solver_bytes_per_particle_follow_the_field_list(monkeypatch):
+    extra = fields.Field("extra", fields.wp.vec3, True, "zeros", "test")
+    before = assembly.solver_bytes_per_particle(2.0)
+    monkeypatch.setattr(fields, "FIELDS", (*fields.FIELDS, extra))
+    assert assembly.solver_bytes_per_particle(2.0) == before + 2 * 12  # the field and its reorder copy
+
+
+def test_the_device_memory_is_the_host_ram_on_the_cpu():
+    ram = assembly.device_memory_bytes("cpu")
+    assert 2**28 < ram < 2**50
+
+
+def test_fast_flow_warns_at_load_time(caplog):
+    data = {"fluid": {"sound_speed": 20.0, "block": [{**BOX, "velocity": [8.0, 0.0, 0.0]}]}}
+    with caplog.at_level(logging.WARNING, logger="warp_erosion.scene"):
+        Scene(load_scene_config(data), device="cpu")
+    assert (
+        "[fluid.block][0].velocity: the initial speed 8 m/s, Mach 0.40 at the sound speed c = 20 m/s"
+        in caplog.text
+    )
+
+
+def test_a_fall_over_the_domain_faster_than_the_sound_allows_warns():
+    tall = load_scene_config({"domain": {"upper": [1.0, 10.0, 1.0]}, "fluid": {**FLUID, "sound_speed": 20.0}})
+    (warning,) = flow_speed_warnings(tall)
+    assert warning.startswith(
+        "[simulation].gravity: a fall through the domain's height H = 10 m reaches sqrt(2 g H) = 14 m/s, "
+        "Mach 0.70 at the sound speed c = 20 m/s"
+    )
+    assert flow_speed_warnings(load_scene_config("dam_break")) == []
+
+
+def test_ideal_gas_warnings_name_the_stiffness():
+    config = load_scene_config({"fluid": {"eos": "ideal_gas", "stiffness": 25.0, "block": [BOX]}})
+    (warning,) = flow_speed_warnings(config)  # c = 5 m/s; a fall of 1 m gives 4.4 m/s
+    assert "sound speed c = 5 m/s" in warning
+    assert warning.endswith("raise [fluid].stiffness (c = sqrt(stiffness)) to ≥ 218 m²/s²")  # (4.43 / 0.3)²
+
+
+def test_dev_null_and_an_empty_file_say_what_is_wrong(tmp_path):
+    with pytest.raises(SceneError, match=r"^scene file '/dev/null' is not a regular file"):
+        load_scene_config("/dev/null")
+    empty = tmp_path / "empty.toml"
+    empty.write_text("\n")
+    with pytest.raises(SceneError, match=r"empty\.toml' is empty; expected a TOML scene"):
+        load_scene_config(empty)
+
+
+@pytest.mark.parametrize("failure", [None, ModuleNotFoundError("No module named 'charset_normalizer'")])
+def test_a_garbage_stl_as_a_solid_is_one_line_naming_the_key(tmp_path, monkeypatch, failure):
+    # Garbage that is not UTF-8 text made trimesh import charset_normalizer, an optional package
+    # (issue 15); with it installed, trimesh reads an empty mesh. Both end in one line.
+    import trimesh
+
+    path = tmp_path / "garbage.stl"
+    path.write_bytes(b"\x00\x01 not a mesh\nv 1 2\nf 1 2 3 4\n\xff")
+    if failure is not None:
+
+        def load_mesh(*args, **kwargs):
+            raise failure
+
+        monkeypatch.setattr(trimesh, "load_mesh", load_mesh)
+    message = refusal(_solid(mesh=str(path)))
+    reason = (
+        "not a readable STL file (its bytes are not text" if failure else "the mesh is empty (0 triangles)"
+    )
+    assert message.startswith(f'[solid][0].mesh = "{path}": {path}: {reason}')
+    assert "charset" not in message and "ModuleNotFoundError" not in message
+
+
+def test_nan_vertices_in_a_mesh_file_are_refused_naming_the_vertex(tmp_path):
+    path = tmp_path / "tetra.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv nan 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n")
+    message = refusal(_solid(mesh=str(path), sampling="surface"))
+    assert "1 of 4 vertices have NaN or Inf coordinates (first: vertex 3, counting from 0" in message
+
+
+BLOCK_TOML = "[[fluid.block]]\nlower = [0.0, 0.0, 0.0]\nupper = [0.1, 0.1, 0.1]\n"
+CLI_CASES = {  # file name -> (scene text, start of the error line)
+    "escape.toml": (
+        'name = "../../escape"\n' + BLOCK_TOML,
+        'name = "../../escape": contains a path separator',
+    ),
+    "fast.toml": (
+        BLOCK_TOML + "velocity = [1e39, 0.0, 0.0]\n",
+        "[fluid.block][0].velocity = [1e+39, 0.0, 0.0]: expected numbers that float32",
+    ),
+    "wide.toml": (
+        BLOCK_TOML + "[render]\nwidth = 200000\n",
+        "[render].width = 200000: expected a value ≤ 16384",
+    ),
+    "twice.toml": (BLOCK_TOML * 2, "[fluid.block][1] (box) overlaps [fluid.block][0] (box)"),
+}
+
+
+@pytest.mark.parametrize("name", list(CLI_CASES))
+def test_the_cli_refuses_a_hostile_scene_with_one_line_and_exit_2(tmp_path, name):
+    text, expected = CLI_CASES[name]
+    path = tmp_path / name
+    path.write_text(text)
+    command = [
+        sys.executable,
+        "-m",
+        "warp_erosion.run",
+        str(path),
+        "--device",
+        "cpu",
+        "--output",
+        str(tmp_path),
+    ]
+    proc = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in proc.stderr.splitlines() if "CUDA driver" not in ln]  # Warp's first line
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"error: {expected}"), lines

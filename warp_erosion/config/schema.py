@@ -1,0 +1,338 @@
+"""The scene schema: one dataclass per TOML table, each field a :func:`param` with its doc and limits.
+
+This module is the one declaration of what a scene may say. Every field carries its documentation,
+unit and limits in ``metadata``, so the converter (:mod:`.convert`) checks exactly these limits and
+the scene-file reference (``python -m warp_erosion.docs``) is generated from them and cannot drift.
+The checks that need more than one field (a box's corners, names across solids, the quantities the
+solver derives) live in :mod:`.checks`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from ..mesh import TriangleMesh
+
+__all__ = [
+    "MAX_IMAGE_SIDE",
+    "DomainConfig",
+    "FluidBlock",
+    "FluidConfig",
+    "OutputConfig",
+    "RenderConfig",
+    "SceneConfig",
+    "SimulationConfig",
+    "SolidConfig",
+    "Vec3",
+    "param",
+]
+
+Vec3 = tuple[float, float, float]
+
+
+def param(
+    default: Any = dataclasses.MISSING,
+    doc: str = "",
+    unit: str = "",
+    *,
+    gt=None,
+    ge=None,
+    le=None,
+    factory=None,
+    file_name: Literal["", "optional", "required"] = "",
+    path: bool = False,
+) -> Any:
+    """A config field with its documentation, unit and numeric limits (``gt``, ``ge``, ``le``).
+
+    ``file_name``: the string becomes a file or prim name inside the output folder, so it must be
+    a plain name (:func:`.checks.check_file_name`); ``"optional"`` allows "" (none, or a default),
+    ``"required"`` does not. ``path``: a ``pathlib.Path`` is accepted for it."""
+    meta = {"doc": doc, "unit": unit, "gt": gt, "ge": ge, "le": le, "file_name": file_name, "path": path}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+MAX_IMAGE_SIDE = 16384
+"""Most pixels along either side of a rendered image."""
+
+
+@dataclass
+class SimulationConfig:
+    """``[simulation]``: time stepping and global forces."""
+
+    frames: int = param(60, "Number of output frames to simulate.", "", gt=0)
+    fps: float = param(30.0, "Output frames per second of simulated time.", "1/s", gt=0)
+    time_step: float | Literal["auto"] = param(
+        "auto",
+        'Integration time step, or "auto" for the largest step the stability limits allow '
+        "(`cfl` times the acoustic limit, and the force, viscous and surface-tension limits; "
+        "docs/physics.md §11). A fixed step is rounded down so that a whole number of steps fits "
+        "in one frame.",
+        "s",
+        gt=0,
+    )
+    cfl: float = param(0.4, "Safety factor applied to the stability limits.", "", gt=0, le=1.0)
+    gravity: Vec3 = param((0.0, -9.81, 0.0), "Gravitational acceleration (Y is up).", "m/s²")
+    max_speed: float = param(
+        100.0, "A fluid particle faster than this stops the run as a blow-up.", "m/s", gt=0
+    )
+    strict: bool = param(
+        False, "Refuse (rather than warn about) a fixed time step above the stability bound."
+    )
+
+
+@dataclass
+class DomainConfig:
+    """``[domain]``: the simulation box and its walls."""
+
+    lower: Vec3 = param((0.0, 0.0, 0.0), "Lower corner of the domain box.", "m")
+    upper: Vec3 = param((1.0, 1.0, 1.0), "Upper corner of the domain box.", "m")
+    walls: Literal["box", "floor", "none"] = param(
+        "box",
+        "Which walls confine the fluid: all six faces of the box, only the floor "
+        "(y = lower.y), or none (no wall kernel is launched).",
+    )
+    restitution: float = param(
+        0.2, "Fraction of the normal velocity kept when a particle hits a wall.", "", ge=0, le=1
+    )
+
+
+@dataclass
+class FluidBlock:
+    """``[[fluid.block]]``: a region filled with fluid particles on a cubic lattice."""
+
+    shape: Literal["box", "sphere", "mesh"] = param(
+        "box", 'Shape of the region; "mesh" fills a closed mesh (the paper\'s Fig. 6).'
+    )
+    lower: Vec3 | None = param(None, 'Lower corner (shape = "box").', "m")
+    upper: Vec3 | None = param(None, 'Upper corner (shape = "box").', "m")
+    center: Vec3 | None = param(None, 'Centre (shape = "sphere").', "m")
+    radius: float | None = param(None, 'Radius (shape = "sphere").', "m", gt=0)
+    mesh: str | TriangleMesh = param(
+        "",
+        'Built-in mesh name or mesh file (shape = "mesh"); a relative path is resolved against the '
+        "scene file's folder. From Python also a TriangleMesh or trimesh.Trimesh.",
+        path=True,
+    )
+    scale: float | Vec3 = param(1.0, 'Scale of the mesh (shape = "mesh").')
+    rotation: Vec3 = param((0.0, 0.0, 0.0), 'Euler XYZ rotation of the mesh (shape = "mesh").', "degrees")
+    translation: Vec3 = param((0.0, 0.0, 0.0), 'Translation of the mesh (shape = "mesh").', "m")
+    velocity: Vec3 = param((0.0, 0.0, 0.0), "Initial velocity of every particle in the block.", "m/s")
+
+
+@dataclass
+class FluidConfig:
+    """``[fluid]``: the fluid material (one per scene) and where it starts."""
+
+    rest_density: float = param(1000.0, "Rest density ρ0.", "kg/m³", ge=1e-3, le=1e6)
+    spacing: float = param(0.02, "Initial particle spacing of the fluid lattice.", "m", gt=0, le=100.0)
+    smoothing_ratio: float = param(
+        2.0,
+        "Support radius h of the SPH kernels divided by the particle spacing (1.2–4 is the "
+        "useful range: ~5 to ~270 neighbours).",
+        "",
+        ge=0.5,
+        le=8.0,
+    )
+    viscosity: float = param(0.05, "Dynamic viscosity μ (water: 1e-3).", "Pa·s", ge=0)
+    artificial_viscosity: float = param(
+        0.05,
+        "Monaghan (1992) artificial viscosity α, scaled by the sound speed; damps the acoustic "
+        "noise of weakly compressible SPH (0 compiles it out).",
+        "",
+        ge=0,
+    )
+    surface_tension: float = param(
+        0.0, "Surface-tension coefficient σ; 0 launches no surface-tension kernel.", "N/m", ge=0
+    )
+    surface_threshold: float = param(
+        0.5,
+        "Colour-field gradient |n|·h below which a particle counts as interior and gets no "
+        "surface tension (the paper's threshold, made dimensionless by h).",
+        "",
+        ge=0,
+    )
+    eos: Literal["tait", "ideal_gas"] = param(
+        "tait",
+        'Equation of state: "tait" p = B((ρ/ρ0)^7 - 1), B = ρ0 c²/7 (Becker & Teschner 2007), '
+        'or the paper\'s "ideal_gas" p = k(ρ - ρ0) - p0.',
+    )
+    sound_speed: float = param(
+        20.0,
+        "Numerical speed of sound c of the Tait EOS (c ≥ 10 v_max gives ~1% compression).",
+        "m/s",
+        gt=0,
+    )
+    stiffness: float = param(400.0, "Gas constant k of the ideal-gas EOS.", "m²/s²", gt=0)
+    rest_pressure: float = param(0.0, "Rest pressure p0 of the ideal-gas EOS.", "Pa")
+    xsph: float = param(
+        0.0,
+        "XSPH velocity smoothing ε (Monaghan 1989): particles move with v + ε Σ m_j/ρ̄ (v_j - v_i) W; "
+        "0.01–0.5 calms water-like fluids.",
+        "",
+        ge=0,
+        le=1,
+    )
+    clamp_negative_pressure: bool = param(
+        True, "Clamp p ≥ 0 against tensile instability (particle clumping at free surfaces)."
+    )
+    block: list[FluidBlock] = param(
+        doc="Regions filled with fluid at the start (`[[fluid.block]]` tables).", factory=list
+    )
+
+    @property
+    def smoothing_length(self) -> float:
+        """Support radius h [m] of every SPH kernel."""
+        return self.smoothing_ratio * self.spacing
+
+
+@dataclass
+class SolidConfig:
+    """``[[solid]]``: an object sampled into solid particles, optionally erodible."""
+
+    mesh: str | TriangleMesh = param(
+        "",
+        "Built-in mesh name (bunny, sphere, box, torus, cylinder, cone) or a mesh file (OBJ, STL, PLY, GLB, "
+        "USD; `file.usd:/prim/path` picks one prim); a relative path is resolved against the scene "
+        "file's folder, as DCC scene formats resolve asset paths. From Python also a TriangleMesh or "
+        "trimesh.Trimesh.",
+        path=True,
+    )
+    name: str = param(
+        "",
+        "Name of the object in outputs, file and prim names included (default: the mesh's file name "
+        "without its suffix); a plain name of at most 100 printable characters.",
+        file_name="optional",
+    )
+    scale: float | Vec3 = param(1.0, "Uniform or per-axis scale, applied first.", "")
+    rotation: Vec3 = param((0.0, 0.0, 0.0), "Euler XYZ rotation, applied after scaling.", "degrees")
+    translation: Vec3 = param((0.0, 0.0, 0.0), "Translation, applied last.", "m")
+    sampling: Literal["volume", "surface"] = param(
+        "volume",
+        '"volume": a lattice filling the closed mesh (non-manifold edges are fine), so erosion can dig in; '
+        '"surface": one layer of area-weighted surface samples.',
+    )
+    spacing: float | None = param(None, "Sample spacing (default: [fluid].spacing).", "m", gt=0)
+    erosion_rate: float = param(
+        0.0,
+        "k of the excess-shear-stress law d(remaining)/dt = -k (τ - τ_c): the fraction of a "
+        "sample removed per second per pascal of excess stress. 0 makes the object hard and "
+        "launches no erosion kernel.",
+        "1/(Pa·s)",
+        ge=0,
+    )
+    critical_stress: float = param(
+        0.05, "τ_c: shear stress below which the fluid does not erode the object.", "Pa", ge=0
+    )
+    hardening: float = param(
+        0.0, "Increase of τ_c with depth below the mesh surface (harder inside).", "Pa/m", ge=0
+    )
+    seed: int = param(0, "Seed of the surface sampler.", "", ge=0)
+
+    @property
+    def label(self) -> str:
+        """Name of the object in outputs: ``name``, else the mesh's file name without its suffix."""
+        source = self.mesh.name if isinstance(self.mesh, TriangleMesh) else str(self.mesh)
+        return self.name or Path(source.split(":")[0]).stem or "solid"
+
+
+@dataclass
+class OutputConfig:
+    """``[output]``: what the run writes."""
+
+    directory: str = param(
+        "output", "Directory for every output file (relative to the working directory).", path=True
+    )
+    usd: str = param(
+        "",
+        'USD cache file name inside the output directory (e.g. "scene.usdc"; .usda for '
+        "text, .usd either); empty writes none.",
+        file_name="optional",
+    )
+    usd_layout: Literal["single", "clips"] = param(
+        "single",
+        'How the USD cache lies on disk: "single" is one self-contained file once the run ends '
+        "(frame layers beside it while it runs, so a killed run keeps every finished frame); "
+        '"clips" keeps the root plus one layer per frame in <name>_frames/, joined by value '
+        "clips (no final flatten: for very long or large runs).",
+    )
+    state: bool = param(True, "Write the full particle state of each frame as NPZ (frames/).")
+    compress: bool = param(
+        False,
+        "Compress the NPZ frames (zip deflate: the default scene's 0.9 MB frames become 0.25 MB, "
+        "written in 24 ms instead of 3 ms).",
+    )
+    ply: bool = param(False, "Write each solid's initial samples as a PLY point cloud.")
+
+
+@dataclass
+class RenderConfig:
+    """``[render]``: point-splat images of the fluid and the solids (none unless asked)."""
+
+    images: bool = param(
+        False, "Write a PNG of each rendered frame (renders/, see `every`); false compiles no splat kernel."
+    )
+    every: int = param(
+        1,
+        "Render frame 0 and every N-th frame after it (the multiples of N, so a resumed run draws "
+        "the same frames); 1: every frame.",
+        "frames",
+        ge=1,
+    )
+    contact_sheet: str = param(
+        "",
+        "Also write the rendered frames side by side in one PNG in renders/ (a file name ending in "
+        ".png; needs `images`), each labelled with its time; rewritten after each rendered frame, "
+        "so a killed run leaves a sheet of the frames it finished. Empty: none.",
+        file_name="optional",
+    )
+    contact_columns: int = param(
+        4, "Frames per row of the contact sheet (filled row by row).", "", ge=1, le=64
+    )
+    animation: str = param(
+        "",
+        "Also write an animated GIF of the rendered frames (a file name ending in .gif; .mp4 where "
+        "imageio is installed); empty: none.",
+        file_name="optional",
+    )
+    width: int = param(640, "Image width.", "px", gt=0, le=MAX_IMAGE_SIDE)
+    height: int = param(480, "Image height.", "px", gt=0, le=MAX_IMAGE_SIDE)
+    eye: Vec3 | None = param(None, "Camera position (default: in front of and above the domain).", "m")
+    target: Vec3 | None = param(None, "Point the camera looks at (default: the domain centre).", "m")
+    fov: float = param(40.0, "Vertical field of view.", "degrees", gt=0, le=170)
+    light: Vec3 = param((0.3, 0.8, 0.5), "Direction towards the light (world space).")
+    surface_splats: int = param(
+        0,
+        "Extra splats per fluid surface particle, placed on the colour-field iso-surface so a "
+        "coarse fluid renders closed (rendering only; never fed back). 0: none.",
+        "",
+        ge=0,
+        le=16,
+    )
+    color_by: Literal["phase", "density", "speed", "erosion"] = param(
+        "phase",
+        'Colour of the splats: by phase (water/solid), by density, by speed, or "erosion" '
+        "(solid samples from intact to used up, fluid by phase).",
+    )
+
+
+@dataclass
+class SceneConfig:
+    """A whole scene file."""
+
+    name: str = param(
+        "scene",
+        "Name of the scene: the folder inside the output directory that the run writes to; a plain "
+        "name of at most 100 printable characters.",
+        file_name="required",
+    )
+    simulation: SimulationConfig = param(doc="Time stepping.", factory=SimulationConfig)
+    domain: DomainConfig = param(doc="Domain box and walls.", factory=DomainConfig)
+    fluid: FluidConfig = param(doc="Fluid material and initial blocks.", factory=FluidConfig)
+    solid: list[SolidConfig] = param(doc="Solid objects (`[[solid]]` tables).", factory=list)
+    output: OutputConfig = param(doc="Output files.", factory=OutputConfig)
+    render: RenderConfig = param(doc="Rendered images.", factory=RenderConfig)
