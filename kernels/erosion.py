@@ -8,9 +8,9 @@ fluid to rest. Then ``d remaining_b / dt = -k (τ_b - τ_c,b)`` where τ_b > τ_
 normalised by Σ V W on purpose: a sample only half wetted (at a flat interface Σ V W ≈ 1/2) or
 buried under other samples sees proportionally less of the flow.
 
-Once ``remaining_b ≤ 0`` the sample detaches (:func:`detach_eroded_samples`): it becomes a fluid
-particle, keeping its mass, and moves off with the local fluid velocity (the Shepard average
-``v̄_b / Σ V W``).
+``remaining_b`` stays in [0, 1]: the law's decrement is clamped at 0. Once it reaches 0 the
+sample detaches (:func:`detach_eroded_samples`): it becomes a fluid particle, keeping its mass,
+and moves off with the local fluid velocity (the Shepard average ``v̄_b / Σ V W``).
 """
 
 import warp as wp
@@ -65,7 +65,10 @@ def erode_solid_samples(model: Model, grid: CellGrid, dt: float, state: State):
         state.fluid_velocity[b] = v_sum / w_sum
     excess = tau - state.critical_stress[b]
     if excess > 0.0:
-        state.remaining[b] = state.remaining[b] - rate * excess * dt
+        # Clamped at 0: a sample cannot lose more material than it has. The law's overshoot in
+        # the last interval before detachment (−1.149 in the default scene) meant nothing, and
+        # an erosion rate large enough to overflow float32 would have left −inf to write.
+        state.remaining[b] = wp.max(state.remaining[b] - rate * excess * dt, 0.0)
 
 
 @wp.kernel

@@ -34,11 +34,11 @@ def test_default_scene_runs_and_writes_frames(tmp_path):
     assert data["positions"].shape[1] == 3 and np.all(np.isfinite(data["positions"]))
     assert int(data["frame"]) == 2
     # The default scene erodes the bunny and writes a USD cache with fluid and solid points.
-    from warp_erosion.output import read_usd_frames
+    from warp_erosion.output import read_usd_frames, solid_groups
 
     usd = read_usd_frames(next(tmp_path.glob("*/*.usdc")))
     assert sorted(usd) == [0, 1, 2]
-    assert set(usd[2]) >= {"fluid", "solid"}
+    assert "fluid" in usd[2] and list(solid_groups(usd[2])) == ["bunny"]  # one prim per object
     np.testing.assert_array_equal(usd[2]["fluid"]["ids"], data["ids"][data["phase"] == 0])
 
 
@@ -214,5 +214,102 @@ def test_a_usd_path_without_a_usd_extension_is_one_line_and_exit_2(tmp_path):
     proc = _run(str(scene), "--frames", "1", "--output", str(tmp_path), "--device", "cpu", "--quiet")
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line and not line.startswith("Warp CUDA warning")]
-    assert len(lines) == 1 and lines[0].startswith("error: [output].usd:"), proc.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: [output].usd"), proc.stderr
     assert "api.txt" in lines[0] and ".usdc" in lines[0]
+    assert not (tmp_path / "api").exists()  # refused before the run's folder was made
+
+
+def test_output_compress_writes_deflated_npz_frames(tmp_path):
+    import zipfile
+
+    import warp_erosion as we
+
+    data = {
+        "name": "packed",
+        "domain": {"upper": [0.2, 0.2, 0.2]},
+        "fluid": {"spacing": 0.02, "block": [{"lower": [0, 0, 0], "upper": [0.1, 0.1, 0.1]}]},
+        "output": {"usd": "", "compress": True},
+    }
+    sim = we.Simulation(we.load_scene(data, device="cpu"), device="cpu")
+    sim.run(frames=1, writers=we.writers_for(sim, tmp_path / "packed"))
+    frame = tmp_path / "packed" / "frames" / "frame_00001.npz"
+    with zipfile.ZipFile(frame) as z:
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED}
+    with np.load(frame) as d:
+        np.testing.assert_array_equal(d["positions"], sim.state.positions.numpy())
+
+
+def test_the_default_scene_renders_its_frames_and_a_contact_sheet(tmp_path):
+    import warp_erosion as we
+    from warp_erosion.output.images import rendered_frames
+
+    render = we.load_scene_config("bunny_erosion").render
+    frames = we.load_scene_config("bunny_erosion").simulation.frames
+    # As it ships: a few frames at a modest size, and one picture of them all.
+    assert render.images and render.contact_sheet == "sheet.png"
+    assert len(rendered_frames(render.every, 0, frames)) == 4 and (render.width, render.height) == (640, 360)
+    # Two frames, every other one drawn: frames 0 and 2, side by side on the sheet.
+    proc = _run(
+        "--frames", "2", "--set", "render.every=2", "--output", str(tmp_path), "--device", "cpu", "--quiet"
+    )
+    assert proc.returncode == 0, proc.stderr
+    renders = tmp_path / "bunny_erosion" / "renders"
+    assert sorted(p.name for p in renders.glob("frame_*.png")) == ["frame_00000.png", "frame_00002.png"]
+    from PIL import Image
+
+    with Image.open(renders / "frame_00002.png") as im:
+        assert im.size == (640, 360)
+        assert len(np.unique(np.asarray(im).reshape(-1, 3), axis=0)) > 16  # a picture, not a background
+    with Image.open(renders / "sheet.png") as im:
+        assert im.size == (2 * 640, 360)
+    assert "renders/: frames 0, 2 rendered; contact sheet renders/sheet.png" in proc.stdout
+
+
+SPILLING_SCENE = """
+name = "spill"
+[domain]
+upper = [0.2, 0.2, 0.2]
+[fluid]
+spacing = 0.02
+[[fluid.block]]
+lower = [0.0, 0.0, 0.0]
+upper = [0.5, 0.1, 0.1]
+"""
+"""Valid as a file; refused while sampling (the block pours out of the domain), after the run's
+folder was made."""
+
+
+def test_a_scene_refused_after_its_folder_was_made_leaves_no_empty_folder(tmp_path):
+    scene = tmp_path / "spill.toml"
+    scene.write_text(SPILLING_SCENE)
+    out = tmp_path / "new" / "deeper"
+    proc = _run(str(scene), "--output", str(out), "--device", "cpu", "--quiet")
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line]
+    assert len(lines) == 1 and "lie outside the domain" in lines[0], proc.stderr
+    # The run made new/deeper/spill; all three are gone again, and nothing else was touched.
+    assert not (tmp_path / "new").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["spill.toml"]
+    # A folder that was there before the run stays, empty or not.
+    kept = tmp_path / "kept" / "spill"
+    kept.mkdir(parents=True)
+    assert _run(str(scene), "--output", str(kept.parent), "--device", "cpu", "--quiet").returncode == 2
+    assert kept.is_dir()
+
+
+def test_the_contact_sheet_is_a_file_the_run_owns(tmp_path):
+    from warp_erosion.config import load_scene_config
+    from warp_erosion.output.registry import run_files
+
+    config = load_scene_config(
+        {
+            "name": "owned",
+            "fluid": {"block": [{"lower": [0, 0, 0], "upper": [0.1, 0.1, 0.1]}]},
+            "render": {"images": True, "contact_sheet": "sheet.png"},
+        }
+    )
+    (tmp_path / "renders").mkdir()
+    for name in ("sheet.png", "frame_00000.png", "notes.png"):
+        (tmp_path / "renders" / name).write_bytes(b"x")
+    owned = {p.name for p in run_files(config, tmp_path)}
+    assert {"sheet.png", "frame_00000.png"} <= owned and "notes.png" not in owned

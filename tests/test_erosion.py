@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import re
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from warp_erosion.config import load_scene_config
 from warp_erosion.kernels import solids as k_solids
 from warp_erosion.model import FLUID, SOLID
 from warp_erosion.scene import Scene
-from warp_erosion.solver import Simulation
+from warp_erosion.solver import Simulation, SimulationBlowUp
 
 # A slab of solid on the floor (a box mesh, volume-sampled) under a block of fluid.
 SLAB = {
@@ -207,7 +208,7 @@ def test_hardening_raises_critical_stress_with_depth(device):
 
 
 def test_usd_cache_follows_detachment_with_stable_unique_ids(device, tmp_path):
-    from warp_erosion.output import UsdFrameWriter, read_usd_frames
+    from warp_erosion.output import UsdFrameWriter, read_usd_frames, solid_groups
 
     sim = Simulation(_scene(SHEAR, device, erosion_rate=400.0, critical_stress=0.2), device)
     writer = UsdFrameWriter(tmp_path / "erosion.usdc", sim)
@@ -218,9 +219,13 @@ def test_usd_cache_follows_detachment_with_stable_unique_ids(device, tmp_path):
     writer.close()
     frames = read_usd_frames(tmp_path / "erosion.usdc")
     assert sorted(frames) == [0, 1, 2, 3]
-    solid0 = set(frames[0]["solid"]["ids"].tolist())
+
+    def solid_ids(frame):  # one Points prim per solid object
+        return np.concatenate([g["ids"] for g in solid_groups(frame).values()])
+
+    solid0 = set(solid_ids(frames[0]).tolist())
     for f in frames.values():
-        fluid, solid = f["fluid"]["ids"], f["solid"]["ids"]
+        fluid, solid = f["fluid"]["ids"], solid_ids(f)
         both = np.concatenate([fluid, solid])
         assert len(np.unique(both)) == len(both) == sim.particle_count  # unique, none lost
     moved = set(frames[3]["fluid"]["ids"].tolist()) & solid0
@@ -246,3 +251,117 @@ def test_erosion_interval_erodes_over_each_whole_frame(device):
         totals.append(float((1.0 - st["remaining"][st["phase"] == SOLID]).sum()))
     assert totals[0] > 0
     assert totals[1] == pytest.approx(totals[0], rel=0.05)
+
+
+def test_remaining_stays_between_0_and_1_through_detachment(device):
+    """The law's last decrement before a sample detaches is clamped: no sample, attached or
+    detached, ever holds less than nothing (−1.149 was seen in the default scene)."""
+    sim = Simulation(_scene(SHEAR, device, erosion_rate=4000.0, critical_stress=0.0), device)
+    for _ in range(2):
+        sim.advance_frame()
+        remaining = sim.state.numpy(("remaining",))["remaining"]
+        assert remaining.min() >= 0.0 and remaining.max() <= 1.0
+    st = sim.state.numpy(("remaining", "phase", "object_id"))
+    detached = (st["phase"] == FLUID) & (st["object_id"] == 0)
+    assert sim.detached_count > 20 and np.all(st["remaining"][detached] == 0.0)
+
+
+# Fluid thrown at 60 m/s, three times the sound speed, into a volume-sampled slab (issue 15).
+TUNNEL = {
+    "simulation": {"fps": 50, "max_speed": 1000.0},
+    "domain": {"lower": [0, 0, 0], "upper": [0.6, 0.4, 0.4], "walls": "box"},
+    "fluid": {
+        "spacing": 0.02,
+        "sound_speed": 20.0,
+        "block": [{"lower": [0.02, 0.1, 0.1], "upper": [0.22, 0.3, 0.3], "velocity": [60.0, 0.0, 0.0]}],
+    },
+    "solid": [{"mesh": "box", "name": "slab", "scale": [0.12, 0.4, 0.4], "translation": [0.45, 0.2, 0.2]}],
+}
+
+
+def _count_fluid_in_solids(sim) -> int:
+    """The ``fluid_in_solids`` pass launched on its own, at the state as it is."""
+    from warp_erosion.passes.frame import FLUID_IN_SOLIDS, fluid_in_solids
+
+    FLUID_IN_SOLIDS.prepare(sim.workspace)
+    FLUID_IN_SOLIDS.launch(sim.workspace)
+    return fluid_in_solids(sim.workspace)
+
+
+def test_fluid_faster_than_sound_is_counted_inside_the_solid_it_tunnels_into(device):
+    data = copy.deepcopy(TUNNEL)
+    sim = Simulation(Scene(load_scene_config(data), device=device), device)
+    assert _count_fluid_in_solids(sim) == 0  # at the start all fluid is outside
+    sim.advance_frame()
+    counted = _count_fluid_in_solids(sim)
+    # Against the mesh itself: the fluid inside it, more than 0.4 h below its surface (where the
+    # pass's cover threshold sits for a flat face).
+    depth = _inside_depth(sim.positions(), sim.scene.solids[0].mesh, device)
+    deep = int((depth > 0.4 * sim.smoothing_length).sum())
+    assert deep > 50 and abs(counted - deep) <= 0.25 * deep, (counted, deep)
+    # Eroded samples turned fluid are left out: one detaches where it sat, inside its solid.
+    object_id = sim.state.object_id.numpy()
+    phase = sim.state.phase.numpy()
+    sim.state.object_id.assign(np.where(phase == FLUID, 0, object_id).astype(np.int32))
+    assert _count_fluid_in_solids(sim) == 0
+    sim.state.object_id.assign(object_id)
+
+    data["fluid"]["block"][0]["velocity"] = [3.0, 0.0, 0.0]  # well below c: the slab holds
+    slow = Simulation(Scene(load_scene_config(data), device=device), device)
+    slow.advance_frame()
+    assert _count_fluid_in_solids(slow) == 0
+
+
+def test_eroded_pits_and_detached_samples_are_not_counted_inside(device):
+    sim = Simulation(_scene(SHEAR, device, erosion_rate=4000.0, critical_stress=0.0), device)
+    for _ in range(3):
+        sim.advance_frame()
+    assert sim.detached_count > 100  # fluid now sits where solid was
+    assert _count_fluid_in_solids(sim) == 0
+
+
+def test_fluid_in_solids_is_a_frame_end_pass_of_scenes_with_solids(device):
+    from warp_erosion.passes import registry
+    from warp_erosion.passes.frame import fluid_in_solids
+
+    assert registry()["fluid_in_solids"].condition("frame end") == ""
+    sim = Simulation(Scene(load_scene_config(copy.deepcopy(TUNNEL)), device=device), device)
+    assert fluid_in_solids(sim.workspace) is None  # nothing counted before a frame ends
+    sim.advance_frame()
+    assert sim.launch_counts["fluid_in_solids"] == 1 and fluid_in_solids(sim.workspace) > 50
+    plan = {(p.name, p.stage): p for p in sim.plan()}
+    assert plan[("fluid_in_solids", "frame end")].enabled
+    no_solids = copy.deepcopy(TUNNEL)
+    del no_solids["solid"]
+    bare = Simulation(Scene(load_scene_config(no_solids), device=device), device)
+    bare.advance_frame()
+    assert "fluid_in_solids" not in bare.launch_counts and fluid_in_solids(bare.workspace) is None
+
+
+def test_a_blow_up_names_the_fluid_found_inside_solids():
+    from warp_erosion.solver.blowup import blow_up
+
+    host = {
+        "phase": np.array([FLUID, FLUID], np.int32),
+        "velocities": np.array([[1.0, 0, 0], [900.0, 0, 0]], np.float32),
+        "positions": np.zeros((2, 3), np.float32),
+        "accelerations": np.zeros((2, 3), np.float32),
+        "density": np.ones(2, np.float32),
+        "ids": np.array([4, 9]),
+    }
+    args = {"step": 10, "time": 0.1, "dt": 1e-4, "dt_bound": 1e-4}
+    err = blow_up(host, 0, 500.0, fluid_in_solids=37, **args)
+    assert err.particle == 9 and "37 fluid particles were inside solids" in str(err)
+    assert "sound_speed" in str(err)
+    assert "inside solids" not in str(blow_up(host, 0, 500.0, fluid_in_solids=0, **args))
+
+
+def test_a_blow_up_after_fluid_tunnelled_says_how_much_is_inside(device):
+    data = copy.deepcopy(TUNNEL)
+    data["simulation"].update(fps=1000.0, max_speed=70.0)  # frames of ~13 steps; stops at the rebound
+    sim = Simulation(Scene(load_scene_config(data), device=device), device)
+    with pytest.raises(SimulationBlowUp) as info:
+        sim.run(frames=10)
+    assert sim.frame >= 1
+    inside = re.search(r"(\d+) fluid particles were inside solids", str(info.value))
+    assert inside and int(inside.group(1)) > 50, str(info.value)

@@ -110,6 +110,19 @@ def test_overflowing_velocity_is_named_like_a_non_finite_one(device):
     assert info.value.particle == 11 and info.value.quantity == "non-finite velocity"
 
 
+def test_blow_up_advice_follows_how_the_step_was_chosen(device):
+    fixed = Simulation(_scene(simulation__time_step=0.01), device)  # far above the bound
+    fixed.state.velocities.assign(np.full((fixed.particle_count, 3), np.nan, np.float32))
+    with pytest.raises(SimulationBlowUp, match=r"Lower \[simulation\]\.time_step to at most"):
+        fixed.check_stability()
+    auto = Simulation(_scene(), device)
+    assert auto.features.adaptive and auto.dt_limit == "acoustic"
+    auto.state.velocities.assign(np.full((auto.particle_count, 3), np.nan, np.float32))
+    with pytest.raises(SimulationBlowUp, match=r"cfl") as info:
+        auto.check_stability()
+    assert "viscosity." not in str(info.value)  # more viscosity is no remedy at the bound
+
+
 def test_runaway_speed_is_a_blow_up(device):
     sim = Simulation(_scene(simulation__max_speed=5.0), device)
     v = sim.state.velocities.numpy()
@@ -146,9 +159,9 @@ def test_fixed_time_step_above_bound_warns_or_refuses(caplog):
 
 
 def test_builtin_scenes_load_and_step(device):
-    from warp_erosion.scene import _scene_dir
+    from importlib.resources import files
 
-    names = sorted(p.stem for p in _scene_dir().glob("*.toml"))
+    names = sorted(p.name[:-5] for p in files("warp_erosion.scenes").iterdir() if p.name.endswith(".toml"))
     assert {"bunny_erosion", "bunny_hard", "bunny_melt", "dam_break", "drop", "sand_castle"} <= set(names)
     for name in names:
         sim = Simulation(load_scene(name), device)

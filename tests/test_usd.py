@@ -1,8 +1,13 @@
-"""USD particle cache: validity, round trip, changing counts, metadata, interruption, bad input."""
+"""USD particle cache writer and reader: validity, round trip, changing counts, metadata,
+interruption, bad input, both layouts (value clips; one flattened file) and resume.
+
+A simulation's cache (one prim per solid object, the erosion state in primvars) is tested in
+test_usd_frames.py."""
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -13,49 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdUtils
+from usd_harness import FRAME_SOURCE, assert_frame_equal, make_frame, validation_problems, write_cache
 
+from warp_erosion.config import SceneError, load_scene_config
 from warp_erosion.output import UsdCacheWriter, read_usd_frames, split_by_phase
 
-try:
-    from pxr import UsdValidation
-except ImportError:  # usd-core before 24.11
-    UsdValidation = None
-
-# Deterministic frames shared by this process and the subprocesses that get killed.
-FRAME_SOURCE = textwrap.dedent(
-    """
-    import numpy as np
-
-    def make_frame(frame, count=60):
-        rng = np.random.default_rng(frame)
-        fluid = min(count, 10 + 5 * frame)  # erosion: solids become fluid, ids keep their particle
-        ids = np.arange(count, dtype=np.int64) * 3 + 1000
-        positions = (rng.random((count, 3)) + frame).astype(np.float32)
-        velocities = rng.standard_normal((count, 3)).astype(np.float32)
-        return {
-            "fluid": {"positions": positions[:fluid], "velocities": velocities[:fluid],
-                      "ids": ids[:fluid], "widths": 0.02},
-            "solid": {"positions": positions[fluid:], "velocities": velocities[fluid:],
-                      "ids": ids[fluid:], "widths": np.full(count - fluid, 0.03, np.float32)},
-        }
-    """
-)
-_namespace: dict = {}
-exec(FRAME_SOURCE, _namespace)
-make_frame = _namespace["make_frame"]
-
 REPO_ROOT = Path(__file__).resolve().parents[1]
-
-
-def _assert_frame_equal(read: dict, written: dict) -> None:
-    assert sorted(read) == sorted(written)
-    for group, fields in written.items():
-        for key in ("positions", "velocities", "ids"):
-            np.testing.assert_array_equal(read[group][key], np.asarray(fields[key]))
-        np.testing.assert_array_equal(
-            read[group]["widths"],
-            np.broadcast_to(np.float32(fields["widths"]), (len(fields["ids"]),)),
-        )
 
 
 def _assert_stage_names_only_existing_frames(path: Path, frame_count: int) -> None:
@@ -68,41 +36,11 @@ def _assert_stage_names_only_existing_frames(path: Path, frame_count: int) -> No
         assert Sdf.Layer.OpenAsAnonymous(asset.resolvedPath) is not None, asset
 
 
-def _validation_problems(path: Path) -> list[str]:
-    """Errors and warnings of USD's checkers: ComplianceChecker where the installed USD still has it,
-    and UsdValidation (all registered validators, over every time code), which replaced it."""
-    problems = []
-    if hasattr(UsdUtils, "ComplianceChecker"):
-        checker = UsdUtils.ComplianceChecker(rootPackageOnly=False, skipVariants=False, verbose=False)
-        checker.CheckCompliance(str(path))
-        problems += [f"ComplianceChecker: {m}" for m in checker.GetErrors() + checker.GetFailedChecks()]
-    if UsdValidation is not None:
-        stage = Usd.Stage.Open(str(path))
-        validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
-        assert len(validators) > 10
-        context = UsdValidation.ValidationContext(validators)
-        times = UsdValidation.ValidationTimeRange(
-            Gf.Interval(stage.GetStartTimeCode(), stage.GetEndTimeCode()), True
-        )
-        for error in context.Validate(stage, times):
-            if error.GetType() != UsdValidation.ValidationErrorType.Info:
-                problems.append(f"UsdValidation: {error.GetErrorAsString()}")
-    return problems
-
-
-def _write_cache(path: Path, frames: int, **kwargs) -> list[dict]:
-    written = []
-    with UsdCacheWriter(path, fps=24, **kwargs) as writer:
-        for frame in range(frames):
-            written.append(make_frame(frame))
-            writer.write_frame(frame, written[-1])
-    return written
-
-
-def test_written_stage_passes_usd_validation_with_all_fields_meshes_and_empty_groups(tmp_path):
+@pytest.mark.parametrize("layout", ["clips", "single"])
+def test_written_stage_passes_usd_validation_with_all_fields_meshes_and_empty_groups(tmp_path, layout):
     path = tmp_path / "cache.usdc"
     rng = np.random.default_rng(0)
-    with UsdCacheWriter(path, fps=30, up_axis="Z") as writer:
+    with UsdCacheWriter(path, fps=30, up_axis="Z", layout=layout) as writer:
         writer.add_mesh(
             "terrain",
             rng.random((6, 3)),
@@ -123,27 +61,26 @@ def test_written_stage_passes_usd_validation_with_all_fields_meshes_and_empty_gr
                 "colors": rng.random((n, 3)),
             }
             writer.write_frame(frame, {"fluid": fluid, "solid": {}})  # frame 0: both groups empty
-    problems = _validation_problems(path)
-    problems += _validation_problems(writer._frame_path(1))  # a frame layer is a stage by itself
+    problems = validation_problems(path)
+    if layout == "clips":
+        problems += validation_problems(writer._frame_path(1))  # a frame layer is a stage by itself
     assert problems == []
     # What a packager (usdzip, asset localisation) collects: every frame layer, nothing unresolved.
     layers, _, unresolved = UsdUtils.ComputeAllDependencies(str(path))
     names = sorted(Path(layer.realPath).name for layer in layers)
-    assert names == ["cache.000000.usdc", "cache.000001.usdc", "cache.000002.usdc"] + [
-        "cache.static.usdc",
-        "cache.usdc",
-        "manifest.usda",
-    ]
+    clips = ["cache.000000.usdc", "cache.000001.usdc", "cache.000002.usdc", "cache.static.usdc"]
+    assert names == (clips + ["cache.usdc", "manifest.usda"] if layout == "clips" else ["cache.usdc"])
     assert unresolved == []
+    assert sorted(read_usd_frames(path)) == [0, 1, 2]
 
 
 def test_round_trip_returns_the_written_points_velocities_ids_and_widths(tmp_path):
     path = tmp_path / "cache.usdc"
-    written = _write_cache(path, 4)
+    written = write_cache(path, 4)
     frames = read_usd_frames(path)
     assert sorted(frames) == [0, 1, 2, 3]
     for frame, groups in enumerate(written):
-        _assert_frame_equal(frames[frame], groups)
+        assert_frame_equal(frames[frame], groups)
         assert frames[frame]["fluid"]["positions"].dtype == np.float32
         assert frames[frame]["fluid"]["ids"].dtype == np.int64
 
@@ -249,10 +186,11 @@ def test_stage_metadata_is_explicit_and_end_time_follows_the_frames(tmp_path):
     np.testing.assert_allclose(read[11]["fluid"]["positions"], make_frame(1)["fluid"]["positions"], rtol=1e-6)
 
 
-def test_exception_inside_with_block_leaves_exactly_the_completed_frames(tmp_path):
+@pytest.mark.parametrize("layout", ["clips", "single"])
+def test_exception_inside_with_block_leaves_exactly_the_completed_frames(tmp_path, layout):
     path = tmp_path / "cache.usdc"
     with pytest.raises(RuntimeError, match="blow-up"):
-        with UsdCacheWriter(path, fps=24) as writer:
+        with UsdCacheWriter(path, fps=24, layout=layout) as writer:
             for frame in range(5):
                 if frame == 3:
                     raise RuntimeError("simulated blow-up")
@@ -260,23 +198,33 @@ def test_exception_inside_with_block_leaves_exactly_the_completed_frames(tmp_pat
     frames = read_usd_frames(path)
     assert sorted(frames) == [0, 1, 2]
     for frame in range(3):
-        _assert_frame_equal(frames[frame], make_frame(frame))
-    _assert_stage_names_only_existing_frames(path, 3)
+        assert_frame_equal(frames[frame], make_frame(frame))
+    if layout == "clips":
+        _assert_stage_names_only_existing_frames(path, 3)
+    else:  # closed on the way out, so flattened: one file
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["cache.usdc"]
 
 
-def _writer_process(path: Path, count: int, frames: int) -> subprocess.Popen:
+def _writer_process(
+    path: Path, count: int, frames: int, layout: str = "clips", close: bool = False
+) -> subprocess.Popen:
     """A writer in a child process: makes all its frames first (so a kill lands in the writing),
-    prints each frame it finished, then parks between frames, never closing the writer."""
+    prints each frame it finished, then (``close``: prints "closing", closes the writer and prints
+    "closed") parks, to be killed."""
     script = FRAME_SOURCE + textwrap.dedent(
         f"""
         import sys
         from warp_erosion.output import UsdCacheWriter
         inputs = [make_frame(frame, count={count}) for frame in range({frames})]
-        writer = UsdCacheWriter({str(path)!r}, fps=24)
+        writer = UsdCacheWriter({str(path)!r}, fps=24, layout={layout!r})
         print("ready", flush=True)
         for frame, groups in enumerate(inputs):
             writer.write_frame(frame, groups)
             print(frame, flush=True)
+        if {close}:
+            print("closing", flush=True)
+            writer.close()
+            print("closed", flush=True)
         sys.stdin.read()  # parked; killed here
         """
     )
@@ -305,14 +253,18 @@ def test_sigkill_between_frames_leaves_exactly_the_completed_frames(tmp_path):
     assert sorted(frames) == [0, 1, 2, 3]
     _assert_stage_names_only_existing_frames(path, 4)
     for frame in range(4):
-        _assert_frame_equal(frames[frame], make_frame(frame, count=30))
+        assert_frame_equal(frames[frame], make_frame(frame, count=30))
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.011, 0.023, 0.047, 0.083])
-def test_sigkill_during_a_frame_leaves_a_valid_prefix_of_frames(tmp_path, delay):
+@pytest.mark.parametrize(
+    "layout, delay",
+    [("clips", d) for d in (0.0, 0.011, 0.023, 0.047, 0.083)] + [("single", d) for d in (0.0, 0.023, 0.083)],
+)
+def test_sigkill_during_a_frame_leaves_a_valid_prefix_of_frames(tmp_path, layout, delay):
+    """For either layout: a "single" cache streams like "clips" until it closes."""
     path = tmp_path / "killed.usdc"
     count = 200_000  # frames of ~7 MB, a few ms each to write, so the kill lands inside a write
-    process = _writer_process(path, count=count, frames=12)
+    process = _writer_process(path, count=count, frames=12, layout=layout)
     try:
         assert process.stdout.readline().strip() == "ready"
         assert process.stdout.readline().strip() == "0"
@@ -324,7 +276,27 @@ def test_sigkill_during_a_frame_leaves_a_valid_prefix_of_frames(tmp_path, delay)
     assert sorted(frames) == list(range(len(frames)))
     assert printed <= len(frames) <= printed + 1
     _assert_stage_names_only_existing_frames(path, len(frames))
-    _assert_frame_equal(frames[len(frames) - 1], make_frame(len(frames) - 1, count=count))
+    assert_frame_equal(frames[len(frames) - 1], make_frame(len(frames) - 1, count=count))
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.02, 0.06, 0.15])
+def test_sigkill_while_a_single_cache_is_flattened_loses_no_frame(tmp_path, delay):
+    """The flattened file replaces the streaming root in one os.replace: killed at any moment of
+    close(), the file opens with every frame (through its frame layers, or on its own)."""
+    path = tmp_path / "killed.usdc"
+    count, frame_count = 200_000, 6  # ~40 MB to flatten: a kill lands inside it
+    process = _writer_process(path, count=count, frames=frame_count, layout="single", close=True)
+    try:
+        lines = [process.stdout.readline().strip() for _ in range(frame_count + 2)]
+        assert lines[-1] == "closing"
+        time.sleep(delay)
+    finally:
+        closed = _kill(process) == ["closed"]
+    frames = read_usd_frames(path)
+    assert sorted(frames) == list(range(frame_count))
+    assert_frame_equal(frames[frame_count - 1], make_frame(frame_count - 1, count=count))
+    if closed:
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.usdc"]
 
 
 def test_nan_or_inf_input_raises_and_writes_nothing(tmp_path):
@@ -366,18 +338,20 @@ def test_bad_frame_numbers_and_field_names_are_rejected_with_a_hint(tmp_path):
             writer.write_frame(0, {"fluid": {**make_frame(0)["fluid"], "ids": np.arange(3)}})
     with pytest.raises(ValueError, match="did you mean 'usda'"):
         UsdCacheWriter(tmp_path / "cache.usd", fps=24, file_format="usdaa")
+    with pytest.raises(ValueError, match="did you mean 'single'"):
+        UsdCacheWriter(tmp_path / "cache.usdc", fps=24, layout="singel")
 
 
 def test_usda_on_request_writes_text_layers_that_round_trip(tmp_path):
     for path, kwargs in ((tmp_path / "a.usda", {}), (tmp_path / "b.usd", {"file_format": "usda"})):
-        written = _write_cache(path, 2, **kwargs)
+        written = write_cache(path, 2, **kwargs)
         assert path.read_bytes().startswith(b"#usda")
         frame_files = sorted((tmp_path / f"{path.stem}_frames").glob(f"{path.stem}.0*.usda"))
         assert len(frame_files) == 2 and all(f.read_bytes().startswith(b"#usda") for f in frame_files)
         frames = read_usd_frames(path)
         for frame, groups in enumerate(written):
-            _assert_frame_equal(frames[frame], groups)
-    _write_cache(tmp_path / "c.usdc", 1)
+            assert_frame_equal(frames[frame], groups)
+    write_cache(tmp_path / "c.usdc", 1)
     assert (tmp_path / "c.usdc").read_bytes().startswith(b"PXR-USDC")
 
 
@@ -432,15 +406,15 @@ def test_static_mesh_is_written_with_its_topology_and_transform(tmp_path):
 
 def test_a_new_writer_replaces_an_earlier_cache_at_the_same_path(tmp_path):
     path = tmp_path / "cache.usdc"
-    _write_cache(path, 5)
+    write_cache(path, 5)
     frames_dir = tmp_path / "cache_frames"
     (frames_dir / "cache.000007.tmp123.AbCdEf").write_bytes(b"half a file")  # a killed write
     (tmp_path / "cache.tmp123.usdc").write_bytes(b"half a root")
     (frames_dir / "notes.txt").write_text("not ours")
-    written = _write_cache(path, 2)
+    written = write_cache(path, 2)
     frames = read_usd_frames(path)
     assert sorted(frames) == [0, 1]
-    _assert_frame_equal(frames[1], written[1])
+    assert_frame_equal(frames[1], written[1])
     assert sorted(p.name for p in frames_dir.iterdir()) == [
         "cache.000000.usdc",
         "cache.000001.usdc",
@@ -448,3 +422,91 @@ def test_a_new_writer_replaces_an_earlier_cache_at_the_same_path(tmp_path):
         "notes.txt",
     ]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cache.usdc", "cache_frames"]
+
+
+# ---------------------------------------------------------------- layouts and resume
+
+
+def test_a_single_cache_copied_alone_opens_with_every_frame_and_a_clips_root_does_not(tmp_path):
+    written = {
+        layout: write_cache(tmp_path / f"{layout}.usdc", 4, layout=layout) for layout in ("single", "clips")
+    }
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clips.usdc", "clips_frames", "single.usdc"]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    for layout in ("single", "clips"):
+        shutil.copy(tmp_path / f"{layout}.usdc", elsewhere / f"{layout}.usdc")
+    frames = read_usd_frames(elsewhere / "single.usdc")
+    assert sorted(frames) == [0, 1, 2, 3]
+    for frame, groups in enumerate(written["single"]):
+        assert_frame_equal(frames[frame], groups)
+    layers, _, unresolved = UsdUtils.ComputeAllDependencies(str(elsewhere / "single.usdc"))
+    assert [Path(layer.realPath).name for layer in layers] == ["single.usdc"] and unresolved == []
+    assert read_usd_frames(elsewhere / "clips.usdc") == {}  # its data stayed in clips_frames/
+
+
+@pytest.mark.parametrize(
+    "layout, closed",
+    [("single", True), ("single", False), ("clips", True)],
+    ids=["single", "killed", "clips"],
+)
+def test_resume_continues_either_layout_after_the_kept_frame_and_drops_later_ones(tmp_path, layout, closed):
+    """``closed=False``: the first writer never closed (a SIGKILL), so a "single" cache is still
+    streaming; resumed, it ends as one flattened file all the same."""
+    path = tmp_path / "cache.usdc"
+    first = UsdCacheWriter(path, fps=24, layout=layout)
+    for frame in range(5):
+        first.write_frame(frame, make_frame(frame))
+    if closed:
+        first.close()
+    (tmp_path / "cache_frames").mkdir(exist_ok=True)
+    (tmp_path / "cache_frames" / "cache.000005.tmp123.AbCdEf").write_bytes(b"half a frame")  # a kill
+    (tmp_path / "cache.tmp123.usdc").write_bytes(b"half a root")
+    with UsdCacheWriter(path, fps=24, layout=layout, resume_after=2) as writer:
+        assert writer.next_frame == 3
+        assert sorted(read_usd_frames(path)) == [0, 1, 2]  # the later frames are gone already
+        for frame in range(3, 6):
+            writer.write_frame(frame, make_frame(frame + 7))
+    frames = read_usd_frames(path)
+    assert sorted(frames) == list(range(6))
+    for frame in range(6):
+        assert_frame_equal(frames[frame], make_frame(frame if frame < 3 else frame + 7))
+    expected = ["cache.usdc"] if layout == "single" else ["cache.usdc", "cache_frames"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == expected  # the temporaries are gone too
+    if layout == "clips":
+        assert sorted(p.name for p in (tmp_path / "cache_frames").iterdir()) == [
+            f"cache.00000{f}.usdc" for f in range(6)
+        ] + ["manifest.usda"]
+    assert writer.files == [path] if layout == "single" else len(writer.files) == 1 + 1 + 6
+    with pytest.raises(ValueError, match=r"after frame 7: frames \[6, 7\] are missing"):
+        UsdCacheWriter(path, fps=24, layout=layout, resume_after=7)
+
+
+def test_the_summary_line_names_the_layout_and_its_files(tmp_path):
+    clips = UsdCacheWriter(tmp_path / "a.usdc", fps=24, layout="clips")
+    single = UsdCacheWriter(tmp_path / "b.usdc", fps=24, layout="single")
+    for writer in (clips, single):
+        writer.add_mesh("box", np.eye(3), np.array([[0, 1, 2]]))
+        for frame in range(3):
+            writer.write_frame(frame, make_frame(frame))
+    assert single.describe() == (
+        'b.usdc + b_frames/: 3 frames, flattened into one file when the run ends (usd_layout = "single")'
+    )
+    for writer in (clips, single):
+        writer.close()
+    assert clips.describe() == (
+        'a.usdc + a_frames/: 3 frames, one layer per frame joined by value clips (usd_layout = "clips"; copy both)'
+    )
+    assert single.describe() == 'b.usdc: one self-contained file, 3 frames (usd_layout = "single")'
+    assert [p.name for p in clips.files] == ["a.usdc", "manifest.usda", "a.static.usdc"] + [
+        f"a.00000{f}.usdc" for f in range(3)
+    ]
+    assert all(p.is_file() for p in clips.files) and single.files == [tmp_path / "b.usdc"]
+
+
+def test_usd_layout_is_a_scene_key_that_defaults_to_one_file():
+    minimal = {"fluid": {"block": [{"lower": [0, 0, 0], "upper": [0.1, 0.1, 0.1]}]}}
+    assert load_scene_config(minimal).output.usd_layout == "single"
+    assert load_scene_config({**minimal, "output": {"usd_layout": "clips"}}).output.usd_layout == "clips"
+    with pytest.raises(SceneError, match=r'\[output\].usd_layout = "singel".*did you mean "single"'):
+        load_scene_config({**minimal, "output": {"usd_layout": "singel"}})

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
-from .base import atomic_write
+from .base import atomic_write, check_finite
 
 if TYPE_CHECKING:
     from ..solver import Simulation
@@ -32,7 +32,9 @@ _ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # an .npz is a zip of .npy files (t
 
 class CheckpointWriter:
     """Saves :meth:`Simulation.checkpoint` to ``path`` after every frame (and, for a fresh run,
-    before the first), replacing the previous one whole."""
+    before the first), replacing the previous one whole; a state with a non-finite value is
+    refused (:func:`~warp_erosion.output.base.check_finite`), so the last checkpoint on disk is
+    always one worth resuming."""
 
     def __init__(self, path: str | Path, *, resume: bool = False):
         self.path = Path(path)
@@ -45,6 +47,7 @@ class CheckpointWriter:
 
     def write(self, sim: Simulation) -> Path:
         data = sim.checkpoint()
+        check_finite(sim, data, f"the checkpoint of frame {sim.frame}")
         return atomic_write(self.path, lambda f: np.savez(f, **data))
 
     def close(self) -> None:

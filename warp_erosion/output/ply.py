@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 from ..model import SOLID
 from ..sampling import write_ply
-from .base import atomic_path
+from .base import atomic_path, check_finite
 
 if TYPE_CHECKING:
     from ..solver import Simulation
@@ -31,7 +31,8 @@ class PlyWriter:
     def start(self, sim: Simulation) -> None:
         if self.resume:
             return
-        st = sim.state.numpy(("positions", "normals", "object_id", "phase"))
+        st = sim.state.numpy(("positions", "normals", "object_id", "phase", "ids"))
+        check_finite(sim, st, "the PLY point clouds")
         for k, obj in enumerate(sim.scene.solids):  # by object id: the particle order may change
             part = (st["object_id"] == k) & (st["phase"] == SOLID)
             path = self.directory / f"{obj.name}.ply"

@@ -10,18 +10,22 @@ from pxr import Sdf, Usd, UsdGeom
 
 from .usd_schema import FIELD_BY_ATTRIBUTE, FIELDS
 
-__all__ = ["read_usd_frames"]
+__all__ = ["read_usd_frames", "solid_groups"]
+
+Frames = dict[int | float, dict[str, dict[str, np.ndarray]]]
 
 
-def read_usd_frames(path: str | os.PathLike) -> dict[int | float, dict[str, dict[str, np.ndarray]]]:
+def read_usd_frames(path: str | os.PathLike) -> Frames:
     """Read every time-sampled ``UsdGeom.Points`` prim of a stage back into numpy arrays.
 
-    Works on caches written by :class:`UsdCacheWriter` (value clips) and on single-layer caches alike.
+    Works on both layouts of :class:`UsdCacheWriter` (value clips, or one flattened file) and on
+    any other cache of Points prims.
 
     Returns:
-        frame -> group (prim name) -> field -> array, with the field names ``write_frame`` takes
-        (``positions`` [m], ``velocities`` [m/s], ``widths`` [m], ``ids``, ``normals``, ``density``,
-        ``pressure``, ``phase``, ``colors``). Lengths are converted to metres with the stage's
+        frame -> group (prim name: ``fluid`` and one per solid object for a simulation) -> field ->
+        array, with the field names ``write_frame`` takes (``positions`` [m], ``velocities`` [m/s],
+        ``widths`` [m], ``ids``, ``normals``, ``density``, ``pressure``, ``phase``, ``remaining``,
+        ``object_id``, ``origin_object``, ``colors``). Lengths are converted to metres with the stage's
         metersPerUnit. A group without a value at a frame is left out of that frame; integral frame
         numbers are ints.
     """
@@ -39,7 +43,7 @@ def read_usd_frames(path: str | os.PathLike) -> dict[int | float, dict[str, dict
     prims = [prim for prim in Usd.PrimRange(top) if prim.IsA(UsdGeom.Points)]
     times = sorted({t for prim in prims for t in prim.GetAttribute("points").GetTimeSamples()})
 
-    frames: dict[int | float, dict[str, dict[str, np.ndarray]]] = {}
+    frames: Frames = {}
     for time in times:
         key = int(time) if float(time).is_integer() else time
         frame = frames.setdefault(key, {})
@@ -61,3 +65,9 @@ def read_usd_frames(path: str | os.PathLike) -> dict[int | float, dict[str, dict
             if "positions" in group:
                 frame[prim.GetName()] = group
     return frames
+
+
+def solid_groups(frame: dict[str, dict[str, np.ndarray]]) -> dict[str, dict[str, np.ndarray]]:
+    """The solid objects' groups of one frame of :func:`read_usd_frames`: those whose points carry
+    ``object_id`` (a simulation's cache has one per ``[[solid]]``)."""
+    return {name: group for name, group in frame.items() if "object_id" in group}

@@ -1,4 +1,5 @@
-"""Per-frame housekeeping passes: reordering the particles, and the stability check."""
+"""Per-frame housekeeping passes: reordering the particles, the stability check, and the count of
+fluid particles that got inside a solid."""
 
 from __future__ import annotations
 
@@ -33,6 +34,28 @@ def check_results(ws) -> tuple[int, float, float]:
     return int(non_finite_host.numpy()[0]), speed, accel
 
 
+def _inside_buffers(ws) -> tuple:
+    return (
+        ws.scratch_array("inside.count", 1, wp.int32),
+        ws.scratch_array("inside.count_host", 1, wp.int32, host=True),
+    )
+
+
+def _prepare_inside(ws) -> None:
+    _, count_host = _inside_buffers(ws)
+    count_host.fill_(-1)  # not counted yet
+
+
+def fluid_in_solids(ws) -> int | None:
+    """Fluid particles found inside a solid at the last frame's end (the ``fluid_in_solids``
+    pass), or None where the pass has not run (no solids, or no frame finished yet)."""
+    if "inside.count_host" not in ws.scratch:
+        return None
+    wp.synchronize_device(ws.device)
+    count = int(ws.scratch["inside.count_host"].numpy()[0])
+    return count if count >= 0 else None
+
+
 def _reorder(ws) -> None:
     """Gather every persistent field into the neighbour grid's cell order, and copy it back into
     the same arrays (so captured graphs stay valid); the grid is rebuilt by the next pass."""
@@ -60,14 +83,30 @@ def _stability_check(ws) -> None:
     wp.copy(non_finite_host, non_finite)
 
 
+def _count_fluid_in_solids(ws) -> None:
+    """One launch over the particles in cell order, the count copied asynchronously into pinned
+    host memory (read by :func:`fluid_in_solids` after the frame's stability check synced).
+    Measured on the default scene on the 2-core CPU: 7 ms, a quarter of a step's 26 ms, 0.5% of
+    a frame of 50 steps."""
+    count, count_host = _inside_buffers(ws)
+    count.zero_()
+    ws.launch(
+        "fluid_in_solids",
+        k_diagnostics.count_fluid_in_solids,
+        [ws.model, ws.grid, ws.state.struct, count],
+    )
+    wp.copy(count_host, count)
+
 
 REORDER = PassSpec(
     "reorder",
     ("frame start",),
     "gather_field",
     lambda f: True,
-    lambda sim: "particle arrays gathered into the neighbour grid's cell order each frame"
-    + ("; it and the steps replayed as CUDA graphs" if sim.use_graph else ""),
+    lambda sim: (
+        "particle arrays gathered into the neighbour grid's cell order each frame"
+        + ("; it and the steps replayed as CUDA graphs" if sim.use_graph else "")
+    ),
     _reorder,
     why_not=lambda sim: "Simulation.reorder = False",
     prepare=_reorder_buffers,
@@ -85,4 +124,19 @@ STABILITY_CHECK = PassSpec(
     ),
     _stability_check,
     prepare=_check_buffers,
+)
+
+
+FLUID_IN_SOLIDS = PassSpec(
+    "fluid_in_solids",
+    ("frame end",),
+    "count_fluid_in_solids",
+    lambda f: f.solids,
+    lambda sim: (
+        "fluid particles inside a solid counted once a frame (fluid that outran the pressure, "
+        "e.g. faster than the sound speed, tunnels through): logged, and named on a blow-up"
+    ),
+    _count_fluid_in_solids,
+    why_not=lambda sim: "no solids",
+    prepare=_prepare_inside,
 )

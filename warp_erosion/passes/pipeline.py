@@ -5,12 +5,13 @@
     frame start  reorder, neighbour_grid
     step         xsph, integrate_positions (walls fused), neighbour_grid, gather,
                  density_pressure, fluid_forces, surface_tension, integrate_velocities, erosion
-    frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure
+    frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
+                 fluid_in_solids
     check        stability_check
 """
 
 from .erosion import DETACH, EROSION, EROSION_FLUSH, EXPOSURE
-from .frame import REORDER, STABILITY_CHECK
+from .frame import FLUID_IN_SOLIDS, REORDER, STABILITY_CHECK
 from .sph import (
     BOUNDARY_VOLUME,
     DENSITY_PRESSURE,
@@ -40,5 +41,6 @@ PIPELINE = (
     INTEGRATE_VELOCITIES,
     EROSION,
     EXPOSURE,
+    FLUID_IN_SOLIDS,
     STABILITY_CHECK,
 )

@@ -34,10 +34,17 @@ def blow_up(
     time: float,
     dt: float,
     dt_bound: float,
+    fluid_in_solids: int | None = None,
+    dt_limit: str = "",
+    adaptive: bool = False,
 ) -> SimulationBlowUp:
     """The error for a failed stability check, from the host copies ``host`` of the particle
     arrays: the first fluid particle with a non-finite value (``non_finite`` of them were
-    counted), else the fastest one (beyond ``limit`` m/s)."""
+    counted), else the fastest one (beyond ``limit`` m/s).
+
+    ``fluid_in_solids``: fluid particles found inside solids at the last frame's end (the
+    ``fluid_in_solids`` pass; None where it has not run). Fluid that tunnelled into a solid is
+    pushed out violently, a common cause of a blow-up near a solid: the message then says so."""
     fluid = host["phase"] == FLUID
     i, quantity, detail = -1, "", ""
     if non_finite:
@@ -67,12 +74,39 @@ def blow_up(
         detail = f"speed {speeds[i]:.4g} m/s exceeds [simulation].max_speed = {limit:g} m/s"
     pid = int(host["ids"][i])
     where = np.round(host["positions"][i].astype(np.float64), 4).tolist()
+    inside = ""
+    if fluid_in_solids:
+        inside = (
+            f" {fluid_in_solids} fluid particles were inside solids at the last frame's end: fluid "
+            f"that hits a solid at more than about half [fluid].sound_speed tunnels into it; raise "
+            f"the sound speed or slow the fluid."
+        )
     return SimulationBlowUp(
         f"simulation blew up at step {step} (t = {time:.5g} s): particle "
-        f"{pid} ({quantity}, at {where}); {detail}. Try a smaller [simulation].time_step "
-        f"(now {dt:.3g} s; stable bound {dt_bound:.3g} s), or more viscosity.",
+        f"{pid} ({quantity}, at {where}); {detail}.{inside} {_advice(dt, dt_bound, dt_limit, adaptive)}",
         step=step,
         time=time,
         particle=pid,
         quantity=quantity,
+    )
+
+
+def _advice(dt: float, dt_bound: float, dt_limit: str, adaptive: bool) -> str:
+    """What to try, from how the step was chosen: a fixed step above the bound is the first
+    suspect; at the automatic step, what the limit that set it leaves to tune."""
+    if not adaptive and dt > dt_bound * (1 + 1e-9):
+        return (
+            f"Lower [simulation].time_step to at most {dt_bound:.3g} s (now {dt:.3g} s; the "
+            f"{dt_limit or 'stability'} limit sets the bound)."
+        )
+    if dt_limit == "viscous":
+        return (
+            f"The step ({dt:.3g} s) was at the viscous limit h²/(30 ν); sparse fluid at "
+            "[fluid].smoothing_ratio ≥ 3 is not covered by that bound: try smoothing_ratio ≤ 2 or "
+            "a fixed [simulation].time_step below half the bound."
+        )
+    return (
+        f"Lower [simulation].cfl or [simulation].time_step (now {dt:.3g} s; stable bound "
+        f"{dt_bound:.3g} s from the {dt_limit or 'stability'} limit), or raise "
+        "[fluid].artificial_viscosity to damp the impact."
     )

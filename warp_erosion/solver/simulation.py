@@ -24,7 +24,7 @@ from ..model import FLUID, SOLID, ParticleState
 from ..model.features import Features
 from ..model.model import build_model
 from ..passes import Pass, Workspace, default_list_capacity, plan, registry, stage_passes
-from ..passes.frame import check_results
+from ..passes.frame import check_results, fluid_in_solids
 from ..scene import Scene
 from . import checkpoint as _checkpoint
 from .blowup import SimulationBlowUp, blow_up
@@ -49,10 +49,19 @@ class MassBudget:
     solid: float
     intact: float
     detached: int
+    initial_solid: float = 0.0
+    """The solid mass the scene started with [kg]."""
 
     @property
     def total(self) -> float:
         return self.fluid + self.solid
+
+    @property
+    def eroded_fraction(self) -> float:
+        """Fraction of the initial solid mass eroded (1 − intact / initial; 0 without solids)."""
+        if self.initial_solid <= 0.0:
+            return 0.0
+        return max(0.0, 1.0 - self.intact / self.initial_solid)
 
 
 class Simulation:
@@ -352,6 +361,9 @@ class Simulation:
             time=self.time,
             dt=self.dt,
             dt_bound=self.dt_bound,
+            fluid_in_solids=fluid_in_solids(self.workspace),
+            dt_limit=self.dt_limit,
+            adaptive=self.features.adaptive,
         )
 
     def profile_passes(self, steps: int = 10) -> dict[str, float]:
@@ -450,6 +462,7 @@ class Simulation:
     def mass_budget(self) -> MassBudget:
         """Fluid and solid mass [kg] now (see :class:`MassBudget`)."""
         h = self.state.numpy(("mass", "phase", "remaining"))
+        p = self.scene.particles
         m = h["mass"].astype(np.float64)
         fluid = h["phase"] == FLUID
         solid = h["phase"] == SOLID
@@ -458,6 +471,7 @@ class Simulation:
             solid=float(m[solid].sum()),
             intact=float((m * np.clip(h["remaining"], 0.0, 1.0))[solid].sum()),
             detached=self.detached_count,
+            initial_solid=float(p.mass[p.phase == SOLID].astype(np.float64).sum()),
         )
 
     # ---------------------------------------------------------------------------------------
