@@ -3,19 +3,20 @@ runs with asserted bounds. The full studies are `python -m warp_erosion.study ac
 
 import json
 import math
+import os
 import subprocess
 import sys
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from warp_erosion import study
 from warp_erosion.config import load_scene_config
+from warp_erosion.errors import InputError
 
-needs_reference = pytest.mark.skipif(
-    study.find_reference_data() is None,
-    reason="martin_moyce_1952.csv not found (shared/data beside the repo, or $WARP_EROSION_DATA)",
-)
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_pareto_front_keeps_exactly_the_undominated_points():
@@ -81,14 +82,118 @@ def test_report_keeps_the_other_devices_section(tmp_path):
     assert "new cpu table" in text and "cuda table" in text and "\ncpu table" not in text
 
 
-@needs_reference
-def test_martin_moyce_reference_has_both_series():
+def test_martin_moyce_reference_has_both_series(monkeypatch):
+    monkeypatch.delenv("WARP_EROSION_DATA", raising=False)
+    path = study.find_reference_data()
+    assert path == ROOT / "warp_erosion" / "study" / "data" / "martin_moyce_1952.csv"
+    assert "doi:10.1098/rsta.1952.0006" in path.read_text(encoding="utf-8")  # the file cites its source
     data = study.load_martin_moyce()
     assert sorted(data) == ["a=1.125in", "a=2.25in"]
+    assert [len(t) for t, _ in data.values()] == [15, 10]
     assert all(np.all(np.diff(t) > 0) for t, _ in data.values())
+    assert data["a=2.25in"][1][0] == 1.217  # Z at the first measured T = 0.832
 
 
-@needs_reference
+def test_martin_moyce_data_loads_from_an_installed_wheel(tmp_path):
+    # Build a wheel from the sources, install it into a folder and read the data from there,
+    # away from the repository: the study needs nothing beside the installed package.
+    src = tmp_path / "src"
+    src.mkdir()
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    folders = {"warp_erosion", *config["tool"]["setuptools"]["package-dir"].values()}
+    for name in ["pyproject.toml", "README.md", *sorted(folders)]:
+        copy = subprocess.run(["cp", "-r", str(ROOT / name), str(src / name)], capture_output=True, text=True)
+        assert copy.returncode == 0, copy.stderr
+    pip = [sys.executable, "-m", "pip", "-q", "--disable-pip-version-check"]
+    build = subprocess.run(
+        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path / "dist"), str(src)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert build.returncode == 0, build.stderr
+    (wheel,) = (tmp_path / "dist").glob("warp_erosion-*.whl")
+    site = tmp_path / "site"
+    install = subprocess.run(
+        [*pip, "install", "--no-deps", "--target", str(site), str(wheel)], capture_output=True, text=True
+    )
+    assert install.returncode == 0, install.stderr
+    env = {k: v for k, v in os.environ.items() if k != "WARP_EROSION_DATA"} | {"PYTHONPATH": str(site)}
+    code = (
+        "import warp_erosion.study as s; print(s.find_reference_data()); print(sorted(s.load_martin_moyce()))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    path, series = proc.stdout.strip().splitlines()[-2:]
+    assert Path(path) == site / "warp_erosion" / "study" / "data" / "martin_moyce_1952.csv"
+    assert series == "['a=1.125in', 'a=2.25in']"
+
+
+def test_reference_data_override_and_bad_files_end_in_one_line(tmp_path, monkeypatch):
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    (theirs / "martin_moyce_1952.csv").write_text("# mine\nseries,T,Z\nx,1.0,2.0\nx,0.5,1.5\n")
+    monkeypatch.setenv("WARP_EROSION_DATA", str(theirs))
+    data = study.load_martin_moyce()
+    assert list(data) == ["x"] and data["x"][0].tolist() == [0.5, 1.0]
+    monkeypatch.setenv("WARP_EROSION_DATA", str(tmp_path))
+    with pytest.raises(InputError, match=r"WARP_EROSION_DATA=.*: no martin_moyce_1952.csv in that folder"):
+        study.find_reference_data()
+    monkeypatch.delenv("WARP_EROSION_DATA")
+    bad = tmp_path / "bad.csv"
+    for text, expected in [
+        ("", "expected the header series,T,Z"),
+        ("series,t,z\n", "expected the header series,T,Z"),
+        ("series,T,Z\n", "no measurements"),
+        ("series,T,Z\nx,1.0\n", "line 2: 'x,1.0'; expected series,T,Z"),
+        ("# c\nseries,T,Z\nx,1.0,nan\n", "line 3"),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(InputError, match=expected):
+            study.load_martin_moyce(bad)
+
+
+def test_accuracy_command_runs_a_reduced_study_and_writes_its_report(tmp_path, monkeypatch, capsys):
+    # `python -m warp_erosion.study accuracy` end to end (data, runs, tables, report), with the
+    # --quick plan shrunk to one coarse run per case so that it takes seconds.
+    tiny = study.AccuracyPlan(
+        eos=("tait",),
+        dam_spacings=(0.04,),
+        dam_cfls=(0.5,),
+        dam_extra=(),
+        dam_t_end=1.5,
+        hydro_spacings=(0.04,),
+        hydro_cfls=(0.5,),
+        hydro_relax=0.05,
+        hydro_free=0.05,
+        sample_counts=(1000,),
+        blue_noise_counts=(1000,),
+    )
+    monkeypatch.setattr(study.AccuracyPlan, "quick", staticmethod(lambda: tiny))
+    monkeypatch.delenv("WARP_EROSION_DATA", raising=False)
+    code = study.main(
+        [
+            "accuracy",
+            "--quick",
+            "--device",
+            "cpu",
+            "--docs",
+            str(tmp_path),
+            "--json",
+            str(tmp_path / "a.json"),
+        ]
+    )
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    saved = json.loads((tmp_path / "a.json").read_text())
+    (dam,) = saved["results"]["dam_break"]
+    assert dam["status"] == "ok" and dam["points"] >= 3 and math.isfinite(dam["mae"])
+    report = (tmp_path / "accuracy.md").read_text(encoding="utf-8")
+    assert "Martin & Moyce" in report and "<!-- study:cpu:begin -->" in report
+
+
 def test_dam_break_front_within_0_3_of_martin_moyce_at_the_default_resolution(device):
     # scenes/dam_break.toml as it is (spacing 0.01 m, cfl 0.4), run to T = 2.5.
     row = study.run_dam_break(device=device, t_end=2.5)
@@ -111,10 +216,17 @@ CHEAP_CASES = [case for case in study.STABILITY_CASES if case.cheap]
 @pytest.mark.parametrize("case", CHEAP_CASES, ids=[c.name for c in CHEAP_CASES])
 def test_stability_case_ends_in_an_allowed_outcome_with_a_finite_state(case, device):
     row = study.run_stability_case(case, device)
-    allowed = study.ALLOWED_OUTCOMES + ((study.NOT_AVAILABLE,) if case.requires else ())
-    assert row["outcome"] in allowed, row["message"]
-    if row["outcome"] in (study.STABLE, study.CLAMPED):
+    if case.gains_energy and row["outcome"] != study.NOT_AVAILABLE:
+        # A case that switches a default off to show what it is for must be called unstable.
+        assert row["outcome"] == study.GAINS_ENERGY, row["message"]
+        assert row["energy_gain"] > study.ENERGY_GAIN_LIMIT and "energy rose" in row["message"]
+    else:
+        allowed = study.ALLOWED_OUTCOMES + ((study.NOT_AVAILABLE,) if case.requires else ())
+        assert row["outcome"] in allowed, row["message"]
+    if row["outcome"] in (study.STABLE, study.CLAMPED, study.GAINS_ENERGY):
         assert row["finite"] is True, "a run that did not stop left NaN/Inf in its state"
+    if row["outcome"] == study.STABLE:  # the verdict uses the energy criterion the report prints
+        assert row["energy_gain"] <= study.ENERGY_GAIN_LIMIT, row["message"]
 
 
 def test_case_names_are_unique_and_feature_keys_are_looked_up_in_the_schema():
@@ -163,3 +275,43 @@ def test_a_bad_argument_ends_in_one_line_and_exit_2(argv, expected, tmp_path, ca
     lines = [line for line in err.splitlines() if not line.startswith("Warp CUDA warning")]
     assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], err
     assert "Traceback" not in err
+
+
+def test_rows_name_how_the_step_was_chosen():
+    # The report's dt column says "(adaptive)" for the default time_step = "auto".
+    from warp_erosion.study.scenes import dt_mode, study_simulation
+
+    assert dt_mode(study_simulation(study.dam_break_scene(0.04), "cpu")) == "adaptive"
+    assert dt_mode(study_simulation(study.dam_break_scene(0.04, time_step=1e-4), "cpu")) == "fixed"
+
+
+def test_parallel_study_gives_the_serial_results(monkeypatch):
+    # The accuracy and stability cases through Ray (warp_erosion.sweep.run_cases, 2 local workers)
+    # give the same rows as the serial loop: only the timings differ.
+    pytest.importorskip("ray")
+    import argparse
+
+    from warp_erosion.study import _parallel_runner
+
+    tiny = study.AccuracyPlan(
+        eos=("tait",),
+        dam_spacings=(0.04,),
+        dam_cfls=(0.5, 0.25),
+        dam_extra=(),
+        dam_t_end=0.5,
+        hydro_spacings=(0.04,),
+        hydro_cfls=(0.5,),
+        hydro_relax=0.05,
+        hydro_free=0.05,
+        sample_counts=(500,),
+        blue_noise_counts=(),
+    )
+    run_all = _parallel_runner(argparse.Namespace(workers=2, address=None), "cpu")
+    serial = study.accuracy_study("cpu", tiny, progress=lambda line: None)
+    parallel = study.accuracy_study("cpu", tiny, run_all=run_all)
+
+    def untimed(rows):
+        return [{k: v for k, v in r.items() if "wall" not in k and "pareto" not in k} for r in rows]
+
+    for kind in serial:  # NaN fields (no front reached yet) compare equal too
+        np.testing.assert_equal(untimed(parallel[kind]), untimed(serial[kind]), err_msg=kind)

@@ -72,6 +72,8 @@ from .scenes import dam_break_scene, has_config_key, hydrostatic_scene
 from .stability import (
     ALLOWED_OUTCOMES,
     CLAMPED,
+    ENERGY_GAIN_LIMIT,
+    GAINS_ENERGY,
     NOT_AVAILABLE,
     STABILITY_CASES,
     STABLE,
@@ -84,6 +86,8 @@ from .stability import (
 __all__ = [
     "ALLOWED_OUTCOMES",
     "CLAMPED",
+    "ENERGY_GAIN_LIMIT",
+    "GAINS_ENERGY",
     "NOT_AVAILABLE",
     "STABILITY_CASES",
     "STABLE",
@@ -134,6 +138,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer, coarser settings; no report unless --docs")
     p.add_argument("--docs", default=None, help="folder of the reports (default: ./docs; none with --quick)")
     p.add_argument("--json", default=None, help="also save the raw results to this JSON file")
+    p.add_argument(
+        "--parallel",
+        action="store_true",
+        help="run the cases as tasks on Ray (warp_erosion.sweep; local by default): one per GPU, else per core",
+    )
+    p.add_argument("--workers", type=int, default=None, help="with --parallel: at most this many cases at once")
+    p.add_argument("--address", default=None, help="with --parallel: a Ray cluster (auto or ray://host:port)")
     p.add_argument(
         "--render", default=None, metavar="JSON", help="run nothing: write the reports from a --json file"
     )
@@ -189,6 +200,23 @@ def _write(option: str, write: Callable[[], object]) -> None:
         raise InputError(f"{option}: cannot write {exc.filename or ''}: {exc.strerror or exc}") from None
 
 
+def _parallel_runner(args: argparse.Namespace, device: str):
+    """``run_all`` for the studies: their ``(kind, name, run)`` cases as Ray tasks through the
+    sweep's machinery, rows back in order; a case that failed stops the study with its message."""
+    from ..sweep import run_cases
+
+    def run_all(cases: list) -> list[dict]:
+        tasks = [(name, None, run) for _, name, run in cases]
+        kind = "cuda" if device.startswith("cuda") else "cpu"
+        rows = run_cases(tasks, device=kind, workers=args.workers, address=args.address, description="cases")
+        failed = [r for r in rows if not isinstance(r, dict)]
+        if failed:
+            raise RuntimeError("; ".join(f.line() for f in failed))
+        return rows
+
+    return run_all
+
+
 def _run(args: argparse.Namespace, docs: Path | None) -> int:
     if args.render is not None:
         saved = _read_saved(args.render, args.study)
@@ -211,10 +239,12 @@ def _run(args: argparse.Namespace, docs: Path | None) -> int:
     )
     meta = run_metadata(device, command)
     print(f"{args.study} study on {meta['device']}")
+    run_all = _parallel_runner(args, device) if args.parallel else None
     if args.study == "accuracy":
-        results: Any = accuracy_study(device, AccuracyPlan.quick() if args.quick else AccuracyPlan())
+        plan = AccuracyPlan.quick() if args.quick else AccuracyPlan()
+        results: Any = accuracy_study(device, plan, run_all=run_all)
     else:
-        results = stability_study(device, cheap_only=args.quick)
+        results = stability_study(device, cheap_only=args.quick, run_all=run_all)
     if args.json is not None:
         text = json.dumps({"study": args.study, "meta": meta, "results": results}, indent=1)
         _write("--json", lambda: Path(args.json).write_text(text, encoding="utf-8"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -284,41 +285,69 @@ class AccuracyPlan:
         )
 
 
-def accuracy_study(
-    device: str = "cpu", plan: AccuracyPlan | None = None, progress: Callable[[str], None] = print
-) -> dict[str, list[dict]]:
-    """Run every setting of ``plan`` on ``device``; rows per case, each with a ``pareto`` flag."""
-    plan = AccuracyPlan() if plan is None else plan
-    reference = load_martin_moyce()
-    warm_up_kernels(device, plan.eos)
-    results: dict[str, list[dict]] = {"dam_break": [], "hydrostatic": [], "sampling": []}
+def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callable[..., dict]]]:
+    """Every run of ``plan`` in order, as ``(kind, name, run)`` with ``run(device=...)`` returning
+    its row: the one list the serial and the parallel study both run."""
+    cases: list[tuple[str, str, Callable[..., dict]]] = []
     dam_runs = [(s, c) for s in plan.dam_spacings for c in plan.dam_cfls] + list(plan.dam_extra)
     for eos in plan.eos:
         for spacing, cfl in dam_runs:
-            row = run_dam_break(spacing, cfl, eos, device=device, t_end=plan.dam_t_end, reference=reference)
-            results["dam_break"].append(row)
-            progress(
-                f"dam_break   {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g} {row['wall_s']:7.2f} s  "
-                f"MAE {row['mae']:.3f}  {row['status']}"
+            run = functools.partial(
+                run_dam_break, spacing, cfl, eos, t_end=plan.dam_t_end, reference=reference
             )
+            cases.append(("dam_break", f"dam_break   {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
     for eos in plan.eos:
         for spacing in plan.hydro_spacings:
             for cfl in plan.hydro_cfls:
-                row = run_hydrostatic(
-                    spacing, cfl, eos, device=device, relax_time=plan.hydro_relax, free_time=plan.hydro_free
+                run = functools.partial(
+                    run_hydrostatic, spacing, cfl, eos, relax_time=plan.hydro_relax, free_time=plan.hydro_free
                 )
-                results["hydrostatic"].append(row)
-                progress(
-                    f"hydrostatic {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g} {row['wall_s']:7.2f} s  "
-                    f"p L2 {row['error']:.3f}  max|ρ/ρ0-1| {row['density_error']:.4f}  {row['status']}"
+                cases.append(
+                    ("hydrostatic", f"hydrostatic {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g}", run)
                 )
     for method, counts in (("random", plan.sample_counts), ("blue_noise", plan.blue_noise_counts)):
         for count in counts:
-            row = run_sampling(count, method, device=device)
-            results["sampling"].append(row)
-            progress(
-                f"sampling    {method:10s} N {count:<9d} {row['wall_s'] * 1e3:9.2f} ms  TV {row['error']:.4f}"
+            cases.append(
+                ("sampling", f"sampling    {method:10s} N {count:<9d}", functools.partial(run_sampling, count, method))
             )
+    return cases
+
+
+def _summary(kind: str, row: dict) -> str:
+    if kind == "dam_break":
+        return f"{row['wall_s']:7.2f} s  MAE {row['mae']:.3f}  {row['status']}"
+    if kind == "hydrostatic":
+        return (
+            f"{row['wall_s']:7.2f} s  p L2 {row['error']:.3f}  max|ρ/ρ0-1| {row['density_error']:.4f}  "
+            f"{row['status']}"
+        )
+    return f"{row['wall_s'] * 1e3:9.2f} ms  TV {row['error']:.4f}"
+
+
+def accuracy_study(
+    device: str = "cpu",
+    plan: AccuracyPlan | None = None,
+    progress: Callable[[str], None] = print,
+    run_all: Callable[[list], list[dict]] | None = None,
+) -> dict[str, list[dict]]:
+    """Run every setting of ``plan`` on ``device``; rows per case, each with a ``pareto`` flag.
+
+    ``run_all(cases)``, given, runs the ``(kind, name, run)`` cases of :func:`accuracy_cases`
+    and returns their rows in order (the parallel study: :func:`warp_erosion.sweep.run_cases`);
+    by default they run here one after another, after a warm-up, so no run times a compile."""
+    plan = AccuracyPlan() if plan is None else plan
+    cases = accuracy_cases(plan, load_martin_moyce())
+    results: dict[str, list[dict]] = {"dam_break": [], "hydrostatic": [], "sampling": []}
+    if run_all is None:
+        warm_up_kernels(device, plan.eos)
+        rows = []
+        for kind, name, run in cases:
+            rows.append(run(device=device))
+            progress(f"{name} {_summary(kind, rows[-1])}")
+    else:
+        rows = run_all(cases)
+    for (kind, _, _), row in zip(cases, rows, strict=True):
+        results[kind].append(row)
     add_pareto_flags(results)
     return results
 

@@ -5,11 +5,13 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from ..config import SceneConfig
+from ..errors import InputError
 from ..model import FLUID
 from ..model.assembly import poly6_lattice_sum
 from ..solver import Simulation
@@ -20,41 +22,62 @@ FRONT_LAYER_SPACINGS = 2.0
 """Bottom layer: particles less than this many spacings above the floor."""
 
 
-def find_reference_data(name: str = "martin_moyce_1952.csv") -> Path | None:
-    """The reference data file ``name``: in ``$WARP_EROSION_DATA``, ``<repo>/../shared/data``,
-    ``<repo>/shared/data`` or ``./shared/data``, whichever holds it first; None if none does."""
-    repo = Path(__file__).resolve().parents[2]  # warp_erosion/study/metrics.py → the repository
-    candidates = [
-        *([Path(os.environ["WARP_EROSION_DATA"])] if os.environ.get("WARP_EROSION_DATA") else []),
-        repo.parent / "shared" / "data",
-        repo / "shared" / "data",
-        Path.cwd() / "shared" / "data",
-    ]
-    for folder in candidates:
-        if (folder / name).is_file():
-            return folder / name
-    return None
+DATA_OVERRIDE = "WARP_EROSION_DATA"
+"""Environment variable naming a folder whose reference files replace the packaged ones."""
+
+
+def find_reference_data(name: str = "martin_moyce_1952.csv") -> Path:
+    """The reference data file ``name``: shipped with the package in ``warp_erosion/study/data``
+    (its header cites the source), or in the folder ``$WARP_EROSION_DATA`` names, which takes
+    precedence so that other measurements can be compared without editing the package.
+
+    Raises :class:`~warp_erosion.errors.InputError` when the override folder lacks the file, or
+    the package was installed without its data."""
+    override = os.environ.get(DATA_OVERRIDE)
+    if override:
+        path = Path(override) / name
+        if not path.is_file():
+            raise InputError(
+                f"{DATA_OVERRIDE}={override!r}: no {name} in that folder; expected the folder that "
+                f"holds it, or unset {DATA_OVERRIDE} to use the data shipped with warp_erosion"
+            )
+        return path
+    path = Path(str(resources.files(__package__).joinpath("data", name)))
+    if not path.is_file():
+        raise InputError(
+            f"{name}: not found in {path.parent}; the package was installed without its data "
+            f"(reinstall warp_erosion, or set {DATA_OVERRIDE} to a folder that holds the file)"
+        )
+    return path
 
 
 def load_martin_moyce(path: str | Path | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Martin & Moyce (1952) surge-front data: ``{series: (T, Z)}``, float64, sorted by T.
 
     The CSV has columns ``series,T,Z`` after ``#`` comment lines; T = t sqrt(2g/a), Z = z/a.
+    Without ``path``, the file :func:`find_reference_data` finds (the packaged one by default).
     """
     path = find_reference_data() if path is None else Path(path)
-    if path is None or not path.is_file():
-        raise FileNotFoundError(
-            "martin_moyce_1952.csv not found; set WARP_EROSION_DATA to the folder that holds it "
-            "(the project keeps it in shared/data)"
-        )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the Martin & Moyce data ({exc})") from None
     rows: dict[str, list[tuple[float, float]]] = {}
-    lines = [ln for ln in path.read_text(encoding="utf-8").splitlines() if ln and not ln.startswith("#")]
-    header = [h.strip() for h in lines[0].split(",")]
-    if header != ["series", "T", "Z"]:
-        raise ValueError(f"{path}: expected the header series,T,Z, got {lines[0]!r}")
-    for line in lines[1:]:
-        series, t, z = (c.strip() for c in line.split(","))
-        rows.setdefault(series, []).append((float(t), float(z)))
+    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), 1) if ln.strip() and not ln.startswith("#")]
+    if not lines or [h.strip() for h in lines[0][1].split(",")] != ["series", "T", "Z"]:
+        got = repr(lines[0][1]) if lines else "no data"
+        raise InputError(f"{path}: expected the header series,T,Z after the # comments, got {got}")
+    for n, line in lines[1:]:
+        cells = [c.strip() for c in line.split(",")]
+        try:
+            series, t, z = cells[0], float(cells[1]), float(cells[2])
+            if len(cells) != 3 or not (math.isfinite(t) and math.isfinite(z)):
+                raise ValueError
+        except (ValueError, IndexError):
+            raise InputError(f"{path}, line {n}: {line!r}; expected series,T,Z with finite numbers") from None
+        rows.setdefault(series, []).append((t, z))
+    if not rows:
+        raise InputError(f"{path}: no measurements below the header series,T,Z")
     out = {}
     for series, pts in rows.items():
         a = np.array(sorted(pts))

@@ -146,4 +146,4 @@ def warm_up_kernels(device: str, eos_choices: Iterable[str]) -> None:
 
 def dt_mode(sim: Simulation) -> str:
     """``"adaptive"`` or ``"fixed"``: how a run chose its time step, for the report's dt column."""
-    return "adaptive" if getattr(sim, "adaptive", False) else "fixed"
+    return "adaptive" if sim.features.adaptive else "fixed"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import re
@@ -21,10 +22,14 @@ STABLE = "stable"
 STOPPED = "stopped with a clear message"
 CLAMPED = "clamped dt"
 NOT_AVAILABLE = "not available"
-ENERGY_GAIN_NOTE = 0.01
-"""A stability case whose energy rises more than this fraction above E0 gets a note."""
+GAINS_ENERGY = "gains energy"
+ENERGY_GAIN_LIMIT = 0.01
+"""A run whose energy rises more than this fraction above E0 ends in :data:`GAINS_ENERGY`, not
+:data:`STABLE`: viscosity and walls only dissipate, so such a gain is an instability, one that the
+speed check does not stop."""
 ALLOWED_OUTCOMES = (STABLE, STOPPED, CLAMPED)
-"""The outcomes a stability case may end in; "not available" only where a feature is missing."""
+"""The outcomes a stability case may end in; "not available" only where a feature is missing, and
+:data:`GAINS_ENERGY` only where the case says why (:attr:`StabilityCase.gains_energy`)."""
 
 
 _STABILITY_BASE: dict = {
@@ -53,6 +58,9 @@ class StabilityCase:
     """Cheap cases (a second or two of CPU) also run in tests/test_study.py."""
     requires: tuple[str, ...] = ()
     """Scene keys (``"section.key"``) the case needs; without them it reports "not available"."""
+    gains_energy: str = ""
+    """Why the case is known to gain energy (a default it switches off); such a case must end in
+    :data:`GAINS_ENERGY`: it shows what that default is for."""
 
     def scene(self) -> dict:
         return deep_merge(_STABILITY_BASE, self.overrides)
@@ -83,15 +91,25 @@ STABILITY_CASES: tuple[StabilityCase, ...] = (
     StabilityCase(
         "water viscosity μ = 1e-3 Pa·s, no artificial viscosity",
         {"fluid": {"viscosity": 1e-3, "artificial_viscosity": 0.0}},
+        gains_energy="without artificial viscosity acoustic noise grows (physics.md §7)",
     ),
     StabilityCase(
         "water viscosity, no artificial viscosity, XSPH ε = 0.5",
         {"fluid": {"viscosity": 1e-3, "artificial_viscosity": 0.0, "xsph": 0.5}},
         requires=("fluid.xsph",),
+        gains_energy="XSPH halves the gain without artificial viscosity but does not remove it",
     ),
     StabilityCase(
         "paper's soft ideal gas k = 400, μ = 1e-3, no artificial viscosity",
         {"fluid": {"eos": "ideal_gas", "stiffness": 400.0, "viscosity": 1e-3, "artificial_viscosity": 0.0}},
+        gains_energy="the paper's soft EOS without damping (physics.md §4)",
+    ),
+    StabilityCase("honey μ = 10 Pa·s", {"fluid": {"viscosity": 10.0}}),
+    StabilityCase(
+        "tar-like μ = 1e4 Pa·s: the viscous step limit h²/(30 ν) sets dt",
+        {"fluid": {"viscosity": 1e4}},
+        frames=1,  # 6250 steps of 5.3e-6 s
+        cheap=False,
     ),
     StabilityCase("fixed dt = 1.1e-3 s, twice the bound", {"simulation": {"time_step": 1.1e-3}}),
     StabilityCase("fixed dt = 0.01 s, far above the bound", {"simulation": {"time_step": 0.01}}),
@@ -123,7 +141,11 @@ STABILITY_CASES: tuple[StabilityCase, ...] = (
     StabilityCase("h/spacing = 1.5", {"fluid": {"smoothing_ratio": 1.5}}),
     StabilityCase("h/spacing = 3", {"fluid": {"smoothing_ratio": 3.0}}, cheap=False),
     StabilityCase("many neighbours: h/spacing = 4", {"fluid": {"smoothing_ratio": 4.0}}, cheap=False),
-    StabilityCase("no pressure clamp (tensile instability)", {"fluid": {"clamp_negative_pressure": False}}),
+    StabilityCase(
+        "no pressure clamp (tensile instability)",
+        {"fluid": {"clamp_negative_pressure": False}},
+        gains_energy="tensile pressure pulls particles into clumps (physics.md §4)",
+    ),
     StabilityCase("surface tension of water σ = 0.0728 N/m", {"fluid": {"surface_tension": 0.0728}}),
     StabilityCase(
         "single particle falling onto the floor",
@@ -170,8 +192,9 @@ def _state_finite(sim: Simulation) -> bool:
 
 def run_stability_case(case: StabilityCase, device: str = "cpu") -> dict:
     """Run one case and classify it: exactly one of :data:`ALLOWED_OUTCOMES`, "not available"
-    (a feature the case needs is missing), or a failing outcome ("unclear stop: ...",
-    "NaN in memory", "error: ...") that the report shows as it is.
+    (a feature the case needs is missing), :data:`GAINS_ENERGY` (it ran with a finite state but
+    its energy rose more than :data:`ENERGY_GAIN_LIMIT` above E0), or a failing outcome
+    ("unclear stop: ...", "NaN in memory", "error: ...") that the report shows as it is.
 
     Also measured, over the frames run: ``density_error`` = max (ρ/ρ0 - 1), the largest
     compression (the rarefaction of free-surface particles is kernel truncation, not error);
@@ -235,6 +258,8 @@ def run_stability_case(case: StabilityCase, device: str = "cpu") -> dict:
         warned = [m for m in records.messages if "time_step" in m or "bound" in m]
         if not row["finite"]:
             row["outcome"] = "NaN in memory"
+        elif gain > ENERGY_GAIN_LIMIT:
+            row["outcome"] = GAINS_ENERGY  # the note below says by how much
         elif clamped or warned:
             row["outcome"] = CLAMPED
             row["message"] = f"dt reduced to {min(dts):.3g} s" if clamped else f"dt kept at {sim.dt:.3g} s"
@@ -262,10 +287,11 @@ def run_stability_case(case: StabilityCase, device: str = "cpu") -> dict:
         row["dt_mode"] = dt_mode(sim)
         if dts:
             row["dt_min"], row["dt_max"] = min(dts), max(dts)
-    if math.isfinite(row["energy_gain"]) and row["energy_gain"] > ENERGY_GAIN_NOTE:
+    if math.isfinite(row["energy_gain"]) and row["energy_gain"] > ENERGY_GAIN_LIMIT:
         note = (
             f"energy rose {row['energy_gain']:.1%} above E0, though viscosity and walls only "
             "dissipate: an instability that the speed check does not stop"
+            + (f" (expected: {case.gains_energy})" if case.gains_energy else "")
         )
         row["message"] = "; ".join(x for x in [row["message"], note] if x)
     if records.messages:
@@ -282,15 +308,24 @@ def frame_rounded(time_step: float, frame_dt: float) -> float:
 
 
 def stability_study(
-    device: str = "cpu", cheap_only: bool = False, progress: Callable[[str], None] = print
+    device: str = "cpu",
+    cheap_only: bool = False,
+    progress: Callable[[str], None] = print,
+    run_all: Callable[[list], list[dict]] | None = None,
 ) -> list[dict]:
-    """Run :data:`STABILITY_CASES` (only the cheap ones if asked) on ``device``."""
+    """Run :data:`STABILITY_CASES` (only the cheap ones if asked) on ``device``; ``run_all``, as
+    in :func:`~warp_erosion.study.accuracy.accuracy_study`, runs them elsewhere (in parallel)."""
+    cases = [
+        ("stability", case.name, functools.partial(run_stability_case, case))
+        for case in STABILITY_CASES
+        if case.cheap or not cheap_only
+    ]
+    if run_all is not None:
+        return run_all(cases)
     run_stability_case(STABILITY_CASES[0], device)  # warm-up: kernel compile/load is not timed
     rows = []
-    for case in STABILITY_CASES:
-        if cheap_only and not case.cheap:
-            continue
-        row = run_stability_case(case, device)
+    for _, name, run in cases:
+        row = run(device=device)
         rows.append(row)
-        progress(f"{row['outcome']:30s} {row['wall_s']:6.2f} s  {case.name}")
+        progress(f"{row['outcome']:30s} {row['wall_s']:6.2f} s  {name}")
     return rows
