@@ -1,8 +1,11 @@
-"""The docs stay true: the scene reference is generated, the example runs, every name is listed."""
+"""The docs stay true: every code sample runs as written, the scene reference is generated, the
+example runs, every name is listed."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
 import re
 import runpy
 import subprocess
@@ -20,6 +23,45 @@ from warp_erosion.scene import Scene
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
+PAGES = [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
+
+_FENCE = re.compile(r"^```(\w*)[ \t]*\n(.*?)^```[ \t]*$", re.M | re.S)
+SETUP_PREFIX = "pip install"
+"""Shell lines that set the checkout up (README's first block, quickstart's Install): not run."""
+
+
+def code_samples(text: str, page: str = "page") -> list[dict]:
+    """The fenced ```python and ```bash blocks of a Markdown page, in page order, as
+    ``{"lang", "code", "where"}`` (``where`` = "page:line" of the block's first line). A bash
+    block becomes one sample per command line; blank lines, comment lines and the set-up lines
+    (:data:`SETUP_PREFIX`) are left out."""
+    samples = []
+    for m in _FENCE.finditer(text):
+        lang, body = m.group(1), m.group(2)
+        first = text.count("\n", 0, m.start()) + 2  # 1-based line of the block's first code line
+        if lang == "python":
+            samples.append({"lang": "python", "code": body, "where": f"{page}:{first}"})
+        elif lang == "bash":
+            for k, line in enumerate(body.splitlines()):
+                command = line.strip()
+                if command and not command.startswith("#") and not command.startswith(SETUP_PREFIX):
+                    samples.append({"lang": "bash", "code": command, "where": f"{page}:{first + k}"})
+    return samples
+
+
+# Runs a page's samples in one fresh interpreter, as a reader pasting them in order would: the
+# python blocks share one namespace, each shell line runs in bash in the same folder.
+_RUNNER = """
+import json, subprocess, sys, time
+ns = {"__name__": "__main__"}
+for sample in json.load(open(sys.argv[1], encoding="utf-8")):
+    start = time.perf_counter()
+    if sample["lang"] == "python":
+        exec(compile(sample["code"], sample["where"], "exec"), ns)
+    elif subprocess.run(["bash", "-c", sample["code"]]).returncode != 0:
+        sys.exit(f"{sample['where']}: `{sample['code']}` failed")
+    print(f"sample took {time.perf_counter() - start:6.1f} s: {sample['where']}", file=sys.stderr, flush=True)
+"""
 
 
 def test_scene_reference_is_up_to_date():
@@ -148,3 +190,43 @@ def test_example_notebook_runs_and_writes_its_outputs(tmp_path, monkeypatch):
     assert budget.intact < budget_0.intact  # the pebble eroded
     assert len(ns["x"]) == len(ns["rho"]) == len(frames[max(frames)]["fluid"]["positions"])
     assert not list(tmp_path.glob("*.npz")) and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_code_samples_are_found_and_set_up_lines_left_out():
+    readme = code_samples((ROOT / "README.md").read_text(encoding="utf-8"), "README.md")
+    assert not any(s["code"].startswith(SETUP_PREFIX) for s in readme)
+    assert [s["lang"] for s in readme] == ["bash", "bash", "python"]  # the set-up block runs nothing
+    assert readme[0]["code"].startswith("python -m warp_erosion.run scenes/dam_break.toml")
+    text = "intro\n\n```bash\npip install -e .\n\n# a note\npython -m x  # y\n```\n\n```text\n$ no\n```\n"
+    assert code_samples(text, "p.md") == [{"lang": "bash", "code": "python -m x  # y", "where": "p.md:7"}]
+    quickstart = code_samples((DOCS / "quickstart.md").read_text(encoding="utf-8"))
+    assert sum(s["lang"] == "python" for s in quickstart) >= 3
+    assert "python -m warp_erosion.run" in [s["code"].split("  ")[0].strip() for s in quickstart]
+
+
+@pytest.mark.parametrize(
+    "page",
+    [p for p in PAGES if code_samples(p.read_text(encoding="utf-8"))],
+    ids=lambda p: p.relative_to(ROOT).as_posix(),
+)
+def test_every_code_sample_of_the_page_runs_as_written_in_order(page, tmp_path):
+    # A fresh folder standing for the checkout: the pages' commands name scenes/*.toml by path,
+    # and write their out/ and output/ folders here, not into the repository.
+    (tmp_path / "scenes").symlink_to(ROOT / "scenes", target_is_directory=True)
+    samples = code_samples(page.read_text(encoding="utf-8"), page.relative_to(ROOT).as_posix())
+    (tmp_path / ".samples.json").write_text(json.dumps(samples), encoding="utf-8")
+    env = os.environ | {"PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    env.pop("WARP_EROSION_EXAMPLE_OUT", None)
+    start = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", _RUNNER, ".samples.json"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    elapsed = time.perf_counter() - start
+    timings = "\n".join(line for line in proc.stderr.splitlines() if line.startswith("sample took"))
+    print(f"{page.name}: {elapsed:.1f} s\n{timings}")
+    assert proc.returncode == 0, f"{page.name}: a sample failed\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"

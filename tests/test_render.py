@@ -376,3 +376,158 @@ def test_simulation_render_draws_the_particles_with_the_scene_camera(device):
     assert np.array_equal(np.any(np.abs(by_speed - background) > 1e-3, axis=2), drawn)
     with pytest.raises(ValueError, match="color_by"):
         sim.render(color_by="temperature")
+
+
+def _render_scene(**render) -> dict:
+    """A 125-particle fluid cube that renders 64×48 frames (``render`` adds [render] keys)."""
+    return {
+        "name": "tiny",
+        "simulation": {"fps": 50},
+        "domain": {"upper": [0.2, 0.2, 0.2]},
+        "fluid": {"spacing": 0.02, "block": [{"lower": [0, 0, 0], "upper": [0.1, 0.1, 0.1]}]},
+        "output": {"state": False},
+        "render": {"images": True, "width": 64, "height": 48, **render},
+    }
+
+
+def _png_size(path) -> tuple[int, int]:
+    with PILImage.open(path) as im:
+        return im.size
+
+
+def _pixels(path) -> np.ndarray:
+    with PILImage.open(path) as im:
+        return np.asarray(im.convert("RGB"))
+
+
+def test_rendered_frames_are_frame_zero_and_the_multiples_of_every():
+    from warp_erosion.output.images import rendered_frames
+
+    assert rendered_frames(15, 0, 60) == [0, 15, 30, 45, 60]
+    assert rendered_frames(10, 0, 29) == [0, 10, 20]
+    assert rendered_frames(1, 0, 3) == [0, 1, 2, 3]
+    assert rendered_frames(4, 5, 13) == [8, 12]  # a resumed run: the same frames as one run through
+    with pytest.raises(ValueError, match="every"):
+        rendered_frames(0, 0, 10)
+
+
+def test_contact_sheet_fills_rows_of_columns_tiles_in_frame_order():
+    from warp_erosion.output.images import contact_sheet
+
+    tiles = [np.full((4, 6, 3), 10 * (k + 1), np.uint8) for k in range(5)]
+    sheet = contact_sheet(tiles, 2)
+    assert sheet.shape == (3 * 4, 2 * 6, 3) and sheet.dtype == np.uint8
+    for k in range(5):
+        row, col = divmod(k, 2)
+        assert np.all(sheet[4 * row : 4 * row + 4, 6 * col : 6 * col + 6] == 10 * (k + 1)), k
+    assert np.all(sheet[8:, 6:] == 10)  # the empty cell of the short last row: the background
+    assert contact_sheet(tiles[:3], 4).shape == (4, 18, 3)  # fewer tiles than columns: one row
+    labelled = contact_sheet(tiles[:2], 2, ["a", "b"])
+    assert labelled.shape == (4, 12, 3)
+    with pytest.raises(ValueError, match="one size"):
+        contact_sheet([tiles[0], np.zeros((5, 6, 3), np.uint8)], 2)
+
+
+def test_frame_renderer_draws_every_nth_frame_and_keeps_the_sheet_up_to_date(tmp_path):
+    import warp_erosion as we
+
+    scene = _render_scene(every=2, contact_sheet="sheet.png", contact_columns=2, animation="tiny.gif")
+    sim = we.Simulation(we.load_scene(scene, device="cpu"), device="cpu")
+    sheet = tmp_path / "tiny" / "renders" / "sheet.png"
+    sizes = []  # the sheet on disk after each frame: what a kill then would leave
+    sim.run(
+        frames=5,
+        writers=we.writers_for(sim, tmp_path / "tiny"),
+        on_frame=lambda s: sizes.append(_png_size(sheet)),
+    )
+    renders = tmp_path / "tiny" / "renders"
+    assert sorted(p.name for p in renders.glob("frame_*.png")) == [
+        "frame_00000.png",
+        "frame_00002.png",
+        "frame_00004.png",
+    ]
+    # Frame 0 alone, then 0 and 2 in one row, then 4 starting the second row of two.
+    assert sizes == [(64, 48), (128, 48), (128, 48), (128, 96), (128, 96)]
+    pixels = _pixels(sheet)
+    below_labels = slice(16, 48)  # each tile's label sits in its top rows
+    for k, frame in enumerate((0, 2, 4)):
+        row, col = divmod(k, 2)
+        tile = pixels[48 * row : 48 * row + 48, 64 * col : 64 * col + 64]
+        np.testing.assert_array_equal(
+            tile[below_labels], _pixels(renders / f"frame_{frame:05d}.png")[below_labels]
+        )
+    assert not np.array_equal(pixels[:16, :64], _pixels(renders / "frame_00000.png")[:16])  # labelled
+    with PILImage.open(tmp_path / "tiny" / "tiny.gif") as gif:
+        assert gif.n_frames == 3  # the rendered frames only,
+        assert gif.info["duration"] == 40  # each shown for the 2 frames of 20 ms it stands for
+
+
+def test_a_resumed_run_extends_the_sheet_of_the_interrupted_one(tmp_path):
+    import warp_erosion as we
+    from warp_erosion.output import resume
+
+    scene = _render_scene(every=2, contact_sheet="sheet.png", contact_columns=2)
+    run_dir = tmp_path / "tiny"
+    sheet = run_dir / "renders" / "sheet.png"
+
+    def stop_at_3(s):
+        if s.frame == 3:
+            raise KeyboardInterrupt
+
+    sim = we.Simulation(we.load_scene(scene, device="cpu"), device="cpu")
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(frames=10, writers=we.writers_for(sim, run_dir), on_frame=stop_at_3)
+    assert _png_size(sheet) == (128, 48)  # frames 0 and 2 survive the kill
+    first = _pixels(sheet)
+
+    again = we.Simulation(we.load_scene(scene, device="cpu"), device="cpu")
+    resume(again, run_dir)
+    writers = we.writers_for(again, run_dir, resume=True)
+    again.run(frames=3, writers=writers)  # frames 4 to 6
+    assert _png_size(sheet) == (128, 96)  # 0, 2 | 4, 6: the whole run, not only its continuation
+    np.testing.assert_array_equal(_pixels(sheet)[:48], first)
+    renderer = next(w for w in writers if isinstance(w, we.FrameRenderer))
+    assert renderer.rendered == [0, 2, 4, 6]
+    assert renderer.describe() == "renders/: frames 0, 2, 4, 6 rendered; contact sheet renders/sheet.png"
+
+
+@pytest.mark.parametrize(
+    ("render", "frames", "message"),
+    [
+        ({"every": 0}, 10, r"\[render\]\.every = 0"),
+        ({"contact_columns": 0}, 10, r"\[render\]\.contact_columns = 0"),
+        (
+            {"contact_sheet": "sheet.jpg"},
+            10,
+            r"\[render\]\.contact_sheet = \"sheet\.jpg\": expected .* \.png",
+        ),
+        (
+            {"contact_sheet": "frame_00010.png"},
+            10,
+            r"contact_sheet = \"frame_00010\.png\": the name of a frame",
+        ),
+        ({"contact_sheet": "../sheet.png"}, 10, r"\[render\]\.contact_sheet"),
+        (
+            {"contact_sheet": "sheet.png", "images": False},
+            10,
+            r"contact_sheet = \"sheet\.png\": needs \[render\]\.images",
+        ),
+        # 301 frames of 640×360: 69 million pixels in one sheet; every = 2 halves it and passes.
+        (
+            {"contact_sheet": "s.png", "width": 640, "height": 360},
+            300,
+            r"contact_sheet = \"s\.png\": 301 frames",
+        ),
+    ],
+)
+def test_render_cadence_and_sheet_keys_are_checked_at_load_time(render, frames, message):
+    import warp_erosion as we
+
+    scene = _render_scene(**render)
+    scene["simulation"]["frames"] = frames
+    with pytest.raises(we.config.SceneError, match=message) as err:
+        we.load_scene_config(scene)
+    assert "\n" not in str(err.value)
+    if frames == 300:
+        scene["render"]["every"] = 2
+        assert we.load_scene_config(scene).render.every == 2
