@@ -17,7 +17,7 @@ Groups of rows:
   on its own configuration: 62,499 particles, h = 0.8, dt = 0.008, an 80³ box) next to our solver on
   a scene that reproduces it (:func:`~warp_erosion.bench.peer.example_scene`), then both with the
   example's lattice at spacing h/2 (~33 neighbours inside the fluid, ~27 on average with its
-  surface). ``ratio`` is our ms/step over the example's (< 1: ours is faster). What differs between
+  surface). ``ratio`` is the example's ms/step over ours: our speed-up (> 1: ours is faster). What differs between
   the two is listed in :data:`~warp_erosion.bench.peer.PEER_DIFFERENCES`. Each timed frame of the
   example restarts from its initial state, restored outside the timed span: at h/2 its lattice blows
   apart (measured on an H100: 4 m/s after one substep, 50 m/s after 40; 27 neighbours fall to 19

@@ -233,5 +233,5 @@ def bench_peer(
         notes = [f"symplectic Euler; step() with {substeps} substeps/frame (its own: 40)"]
         notes += [f"Velocity Verlet; smoothing_ratio {h / spacing:g}"] * 2
         for name, timing, note in zip(names, timings, notes, strict=True):
-            rows.append(solver_row("peer", name, timing, note, ratio=timing.ms / timings[0].ms))
+            rows.append(solver_row("peer", name, timing, note, ratio=timings[0].ms / timing.ms))
     return rows
