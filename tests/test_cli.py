@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -313,3 +314,19 @@ def test_the_contact_sheet_is_a_file_the_run_owns(tmp_path):
         (tmp_path / "renders" / name).write_bytes(b"x")
     owned = {p.name for p in run_files(config, tmp_path)}
     assert {"sheet.png", "frame_00000.png"} <= owned and "notes.png" not in owned
+
+
+def test_the_api_is_quiet_unless_asked(tmp_path):
+    code = (
+        "import warp_erosion as we\n"
+        "sim = we.Simulation(we.load_scene('drop', device='cpu'), device='cpu')\n"
+        "sim.step()\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "WARP_EROSION_VERBOSE"}
+    quiet = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert quiet.returncode == 0, quiet.stderr
+    assert "initialized" not in quiet.stdout + quiet.stderr and "Module " not in quiet.stdout + quiet.stderr
+    loud = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**env, "WARP_EROSION_VERBOSE": "1"}, cwd=tmp_path
+    )
+    assert "initialized" in loud.stdout + loud.stderr

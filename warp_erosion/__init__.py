@@ -10,7 +10,18 @@ The names a notebook needs::
     x = sim.positions()                          # NumPy, metres
 
 Units are SI throughout: metres, seconds, kilograms, pascals.
+
+Importing the package quietens Warp: its start-up banner and module-load lines are log records
+at INFO, so Warp's log level is raised to WARNING unless it was changed before the import or
+``WARP_EROSION_VERBOSE`` is set (``python -m warp_erosion.run --verbose`` shows them too).
 """
+
+import os as _os
+
+import warp as _wp
+
+if _wp.config.log_level == _wp.LOG_INFO and not _os.environ.get("WARP_EROSION_VERBOSE"):
+    _wp.config.log_level = _wp.LOG_WARNING
 
 from .config import (
     DomainConfig,
