@@ -67,6 +67,16 @@ def test_plan_prints_passes_without_running(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+def test_plan_names_the_run_time_conditions_of_a_pass():
+    proc = _run("bunny_erosion", "--plan", "--device", "cpu", cwd=str(ROOT))
+    assert proc.returncode == 0, proc.stderr
+    frame_end = proc.stdout.split("frame end:")[1].split("check:")[0]
+    density = next(line for line in frame_end.splitlines() if "density_pressure" in line)
+    assert density.endswith("[only in a frame where samples detached]")
+    erosion = next(line for line in proc.stdout.splitlines() if " erosion " in line)
+    assert erosion.endswith("[only when erosion is due]")
+
+
 def test_render_output_writes_pngs_and_no_images_compiles_no_splat_kernel(tmp_path):
     scene = tmp_path / "tiny.toml"
     scene.write_text(

@@ -165,7 +165,8 @@ def _print_plan(sim) -> None:
             if p.stage == stage:
                 mark = "run " if p.enabled else "skip"
                 kernel = f"in {p.kernel}" if p.fused else p.kernel
-                print(f"  [{mark}] {p.name:<22} {kernel:<26} {p.reason}")
+                when = f" [only {p.when}]" if p.when and p.enabled else ""
+                print(f"  [{mark}] {p.name:<22} {kernel:<26} {p.reason}{when}")
 
 
 class _InsideWatch:

@@ -23,7 +23,7 @@ STAGE_NAMES = ("setup", "frame start", "step", "frame end", "check")
 "frame end"; "check" every ``check_interval`` steps and at the end of each frame."""
 
 CONDITIONS: dict[str, tuple[str, Callable[[object], bool]]] = {
-    "erosion_due": ("every erosion interval", lambda ws: ws.erosion_dt > 0.0),
+    "erosion_due": ("when erosion is due", lambda ws: ws.erosion_dt > 0.0),
     "detached": ("in a frame where samples detached", lambda ws: ws.detached > 0),
 }
 """Run-time conditions of a pass within a stage: (what --plan says, test on the workspace)."""
