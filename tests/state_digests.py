@@ -10,14 +10,11 @@ may vectorise Warp's CPU kernels differently for another instruction set).
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 import platform
 import sys
 import tomllib
 from pathlib import Path
-
-import numpy as np
 
 RECORD = Path(__file__).parent / "data" / "state_digests.json"
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
@@ -69,13 +66,7 @@ def digest(data: dict, device: str = "cpu", frames: int = FRAMES) -> str:
 
     sim = we.Simulation(we.load_scene(data, device=device), device=device)
     sim.run(frames=frames)
-    h = hashlib.sha256()
-    state = sim.state.numpy(we.ParticleState.PERSISTENT)
-    for name in sorted(state):
-        h.update(name.encode())
-        h.update(np.ascontiguousarray(state[name]).tobytes())
-    h.update(repr((sim.time, sim.step_count, sim.frame, sim.dt, sim.detached_count)).encode())
-    return h.hexdigest()[:24]
+    return sim.state_digest()[:24]
 
 
 def machine() -> str:

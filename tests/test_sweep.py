@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import hashlib
 import json
 import tomllib
 from pathlib import Path
@@ -86,13 +85,7 @@ def _alone(**overrides) -> tuple[str, np.ndarray]:
         node[key] = value
     sim = we.Simulation(we.load_scene(data, device="cpu"), device="cpu")
     sim.run(frames=2)
-    h = hashlib.sha256()
-    state = sim.state.numpy(we.ParticleState.PERSISTENT)
-    for name in sorted(state):
-        h.update(name.encode())
-        h.update(np.ascontiguousarray(state[name]).tobytes())
-    h.update(repr((sim.time, sim.step_count, sim.frame, sim.dt, sim.detached_count)).encode())
-    return h.hexdigest()[:16], state["positions"]
+    return sim.state_digest()[:16], sim.state.positions.numpy()
 
 
 def test_a_six_run_sweep_on_two_workers_gives_each_scene_run_alone(local_ray, tmp_path, capsys):

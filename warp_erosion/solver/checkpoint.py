@@ -28,6 +28,18 @@ def fingerprint(config) -> str:
     return hashlib.sha256(repr(config).encode()).hexdigest()[:16]
 
 
+def state_digest(sim) -> str:
+    """SHA-256 (hex) of every persistent particle field and the time loop's counters: equal
+    digests mean the same state, bit for bit."""
+    h = hashlib.sha256()
+    state = sim.state.numpy(ARRAYS)
+    for name in sorted(state):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(state[name]).tobytes())
+    h.update(repr((sim.time, sim.step_count, sim.frame, sim.dt, sim.detached_count)).encode())
+    return h.hexdigest()
+
+
 def capture(sim) -> dict[str, np.ndarray]:
     data = sim.state.numpy(ARRAYS)
     for name in SCALARS:

@@ -482,6 +482,10 @@ class Simulation:
         """A digest of the scene configuration; a checkpoint only resumes the same scene."""
         return _checkpoint.fingerprint(self.config)
 
+    def state_digest(self) -> str:
+        """SHA-256 (hex) of the particle state and counters (equal: the same run, bit for bit)."""
+        return _checkpoint.state_digest(self)
+
     def checkpoint(self) -> dict[str, np.ndarray]:
         """Everything needed to continue this run exactly: all particle arrays and counters."""
         return _checkpoint.capture(self)

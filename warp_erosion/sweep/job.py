@@ -14,7 +14,6 @@ knows about Ray: the runner calls it in a Ray task or, with ``in_process``, in a
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import logging
 import math
@@ -214,7 +213,6 @@ def _run(sim, writers: list, frames: int, directory: Path, result: RunResult, ki
 
 def _measure(sim, result: RunResult) -> None:
     """The figures of the table, from the state the run ended in."""
-    from ..model import ParticleState
 
     result.frames, result.steps, result.sim_time = sim.frame, sim.step_count, float(sim.time)
     budget = sim.mass_budget()
@@ -226,13 +224,7 @@ def _measure(sim, result: RunResult) -> None:
             excess = rho / sim.config.fluid.rest_density - 1.0
             result.density_error = float(np.max(np.abs(excess)))
             result.compression = float(np.max(excess))
-    h = hashlib.sha256()
-    state = sim.state.numpy(ParticleState.PERSISTENT)
-    for name in sorted(state):
-        h.update(name.encode())
-        h.update(np.ascontiguousarray(state[name]).tobytes())
-    h.update(repr((sim.time, sim.step_count, sim.frame, sim.dt, sim.detached_count)).encode())
-    result.digest = h.hexdigest()[:16]
+    result.digest = sim.state_digest()[:16]
 
 
 def _failure(exc: BaseException) -> tuple[str, str]:
