@@ -13,6 +13,7 @@ Adding a pass: a kernel, and a ``PassSpec`` at its place in :data:`PIPELINE`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -80,6 +81,7 @@ class Pass:
     when: str = ""
 
 
+@functools.cache
 def pipeline() -> tuple[PassSpec, ...]:
     """Every pass in the order they run (pipeline.py), checked once."""
     from .pipeline import PIPELINE
@@ -100,9 +102,11 @@ def registry() -> dict[str, PassSpec]:
     return {s.name: s for s in pipeline()}
 
 
+@functools.cache
 def verlet_in_force_kernel(features: Features) -> bool:
     """True when no enabled step pass adds to a' after the force kernel: the force kernel then
-    ends the Velocity Verlet step itself (v' = v + (a + a') dt/2)."""
+    ends the Velocity Verlet step itself (v' = v + (a + a') dt/2). Cached per feature set: the
+    force pass asks at every launch."""
     return not any(
         s.adds_acceleration and s.enabled(features) and s.condition("step") is not None for s in pipeline()
     )

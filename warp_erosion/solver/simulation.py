@@ -149,6 +149,7 @@ class Simulation:
         self.use_graph = self.device.is_cuda and wp.is_mempool_enabled(self.device)
         """Replay each frame's steps (and its reordering) as captured CUDA graphs (CUDA only)."""
         self._graphs: dict[tuple, tuple] = {}
+        self._stage_passes: dict[tuple, tuple] = {}  # each stage's passes, read from the registry once
         self._erosion_pending = 0
         for spec in registry().values():
             if spec.prepare is not None and spec.enabled(self.features):
@@ -181,7 +182,10 @@ class Simulation:
     def _run_stage(self, stage: str, dt: float = 0.0) -> None:
         ws = self.workspace
         ws.stage, ws.dt = stage, dt
-        for spec, condition in stage_passes(stage, self.features, self._switch):
+        key = (stage, self.features, self.reorder)  # what decides which passes launch
+        if key not in self._stage_passes:
+            self._stage_passes[key] = stage_passes(stage, self.features, self._switch)
+        for spec, condition in self._stage_passes[key]:
             if condition is None or condition(ws):
                 spec.launch(ws)
 
