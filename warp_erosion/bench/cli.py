@@ -62,7 +62,6 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
     logging.getLogger("warp").setLevel(logging.WARNING)
     wp.config.log_level = wp.LOG_WARNING
-    wp.config.quiet = True
     try:
         device = resolve_device(args.device)
     except InputError as exc:

@@ -96,7 +96,6 @@ def _print_table(rows: list[dict]) -> None:
 
 
 if __name__ == "__main__":
-    wp.config.quiet = True
     wp.init()
     devices = sys.argv[1:] or [str(d) for d in wp.get_devices()]
     table = []

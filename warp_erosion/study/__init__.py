@@ -258,7 +258,6 @@ def main(argv: list[str] | None = None) -> int:
     be written)."""
     args = _parser().parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING  # Warp 1.20 prints its start-up banner below this level
-    wp.config.quiet = True
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
     docs = Path(args.docs) if args.docs is not None else (None if args.quick else Path("docs"))
     try:

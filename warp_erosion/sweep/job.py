@@ -283,7 +283,6 @@ def quiet_warp() -> None:
     """No Warp banner or module-load lines in a worker's log (the command line's default)."""
     import warp as wp
 
-    wp.config.quiet = True
     wp.config.log_level = wp.LOG_WARNING
 
 
