@@ -197,17 +197,24 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
 
 @functools.cache
 def fluid_forces_kernel(
-    with_viscosity: bool, with_solids: bool, walls: str = "none", with_artificial_viscosity: bool = False
+    with_viscosity: bool,
+    with_solids: bool,
+    walls: str = "none",
+    with_artificial_viscosity: bool = False,
+    split_walls: bool = False,
 ):
     """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
     artificial viscosity) accelerations, over each particle's listed neighbours
     (:func:`~.neighbours.listed_loop`; the grid where the list overflowed).
 
     With ``integrate_dt`` > 0 the kernel also ends the Velocity Verlet step (no pass needs the
-    new accelerations before): v += (a + a') dt/2 with ``accelerations_out`` holding a."""
+    new accelerations before): v += (a + a') dt/2 with ``accelerations_out`` holding a.
+    ``split_walls``: as :func:`~.density.density_pressure_kernel`'s (for the CPU)."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
     loop = listed_loop(force_terms(with_viscosity, with_solids, with_walls, with_artificial_viscosity))
+    interior_loop = listed_loop(force_terms(with_viscosity, with_solids, False, with_artificial_viscosity))
+    split = with_walls and split_walls
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_fluid_forces(
@@ -250,7 +257,14 @@ def fluid_forces_kernel(
         if q.wall_mask != 0:
             q.wall_loop_end = 8
         count = packed.neighbour_count[k]
-        a = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, model.gravity)
+        a = model.gravity
+        if wp.static(split):
+            if q.wall_mask == 0:
+                a = wp.static(interior_loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, a)
+            else:
+                a = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, a)
+        else:
+            a = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, a)
         if integrate_dt > 0.0:
             velocities[i] = velocities[i] + (accelerations_out[i] + a) * (0.5 * integrate_dt)
         accelerations_out[i] = a

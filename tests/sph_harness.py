@@ -118,8 +118,9 @@ class Particles:
         rest_pressure=0.0,
         clamp=False,
         walls="none",
+        split_walls=False,
     ):
-        kernel = k_density.density_pressure_kernel(eos, clamp, walls)
+        kernel = k_density.density_pressure_kernel(eos, clamp, walls, split_walls)
         if eos == "tait":
             a, b = rest_density * sound_speed**2 / 7.0, 0.0
         else:
@@ -177,8 +178,11 @@ class Particles:
         threshold=0.0,
         artificial_viscosity=0.0,
         sound_speed=10.0,
+        split_walls=False,
     ) -> np.ndarray:
-        kernel = k_forces.fluid_forces_kernel(viscosity > 0.0, solids, walls, artificial_viscosity > 0.0)
+        kernel = k_forces.fluid_forces_kernel(
+            viscosity > 0.0, solids, walls, artificial_viscosity > 0.0, split_walls
+        )
         out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         self._gather()
         model = model_struct(

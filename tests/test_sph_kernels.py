@@ -247,7 +247,8 @@ def _images(x, lower, upper):
     return out
 
 
-def test_wall_ghosts_match_method_of_images(device):
+@pytest.mark.parametrize("split_walls", [False, True], ids=["one_loop", "split"])
+def test_wall_ghosts_match_method_of_images(device, split_walls):
     rng = np.random.default_rng(6)
     x = rng.uniform(0.0, 1.0, (400, 3))
     x[:60, 0] = rng.uniform(0.0, 0.05, 60)  # crowd a wall, an edge and a corner
@@ -256,14 +257,14 @@ def test_wall_ghosts_match_method_of_images(device):
     m = rng.uniform(0.5, 1.5, 400) * 1e-3
     v = rng.normal(0.0, 1.0, (400, 3))
     p = Particles(x, H, device, mass=m, velocities=v)
-    rho, pressure = p.density_pressure(rest_density=1.0, sound_speed=3.0, walls="box")
+    rho, pressure = p.density_pressure(rest_density=1.0, sound_speed=3.0, walls="box", split_walls=split_walls)
     images = _images(x, (0, 0, 0), (1, 1, 1))
     all_x = np.concatenate(images)
     all_m = np.tile(m, 27)
     rho_ref = ref.density(np.concatenate([x, all_x[400:]]), all_m, H)[:400]
     assert rel_err(rho, rho_ref) < 1e-5
     p_ref = ref.pressure_tait(rho_ref, 1.0, 3.0)
-    a = p.accelerations(rest_density=1.0, walls="box")
+    a = p.accelerations(rest_density=1.0, walls="box", split_walls=split_walls)
     # Pressure from real neighbours and from images; an image of j has j's density and pressure.
     xs = np.concatenate([x, all_x[400:]])
     a_ref = ref.pressure_acceleration(xs, all_m, np.tile(rho_ref, 27), np.tile(p_ref, 27), H)[:400]

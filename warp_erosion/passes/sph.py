@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warp as wp
+
 from ..kernels import boundary as k_boundary
 from ..kernels import density as k_density
 from ..kernels import forces as k_forces
@@ -41,9 +43,15 @@ def _gather(ws) -> None:
     ws.launch("gather", k_density.gather_sorted_particles, [ws.grid, dt, ws.state.struct, ws.packed])
 
 
+def _split_walls(ws) -> bool:
+    """The hot loops are written twice on the CPU, near a wall and away from all (kernels'
+    ``split_walls``); once on CUDA."""
+    return wp.get_device(ws.device).is_cpu
+
+
 def _density_pressure(ws) -> None:
     f = ws.features
-    kernel = k_density.density_pressure_kernel(f.eos, f.clamp_negative_pressure, f.walls)
+    kernel = k_density.density_pressure_kernel(f.eos, f.clamp_negative_pressure, f.walls, _split_walls(ws))
     ws.launch("density_pressure", kernel, [ws.model, ws.grid, ws.packed, ws.state.struct])
 
 
@@ -61,7 +69,7 @@ def accelerations_out(ws):
 
 def _fluid_forces(ws) -> None:
     f = ws.features
-    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity)
+    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity, _split_walls(ws))
     out, integrate_dt = accelerations_out(ws)
     ws.launch(
         "fluid_forces",
