@@ -8,7 +8,12 @@
 * solids (Akinci et al. 2012): pressure mirrored onto the boundary sample,
   ``a = -Σ_b Ψ_b (2 p_i/ρ_i²) ∇W_spiky``, and friction as viscosity against a solid at rest;
 * surface tension (colour field): ``n_i = Σ_j m_j/ρ_j ∇W_poly6``,
-  ``a_t = -σ ∇²c_i n_i / (|n_i| ρ_i)`` where ``|n_i| h`` exceeds the interior threshold.
+  ``a_t = -σ ∇²c_i n_i / (|n_i| ρ_i)`` where ``|n_i| h`` exceeds the interior threshold
+  (``[fluid].surface_tension_model = "muller2003"``; Akinci 2013 is in surface_tension.py);
+* with ``[fluid].gradient_correction = "bonet_lok"`` the spiky gradient of the pressure sum
+  (and of the artificial viscosity sharing it) is ``L_i ∇W`` (Bonet & Lok 1999, correction.py);
+* with ``[domain].no_slip`` the viscous term of a wall ghost sees the whole velocity reversed
+  (no-slip wall, Morris et al. 1997) instead of only its normal part.
 
 Velocity Verlet needs a' at the new positions, and viscosity depends on the new velocity,
 which is not known yet. We use the predicted velocity ``v + a dt`` (the usual practice,
@@ -78,6 +83,64 @@ def solid_acceleration(
     return -coef * grad_w_spiky(r, h) - (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
 
 
+@wp.func
+def solid_acceleration_corrected(
+    r: wp.vec3,
+    h: float,
+    psi: float,
+    p_term_i: float,
+    v_i: wp.vec3,
+    rho_i: float,
+    rest_density: float,
+    boundary_viscosity: float,
+    alpha: float,
+    sound_speed: float,
+    with_alpha: bool,
+    correction: wp.mat33,
+) -> wp.vec3:
+    """:func:`solid_acceleration` with the pressure gradient renormalised, ``L_i ∇W``."""
+    r2 = wp.dot(r, r)
+    if not (r2 < h * h):
+        return wp.vec3(0.0)
+    coef = psi * 2.0 * p_term_i
+    if with_alpha:
+        coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
+    lap = lap_w_viscosity(wp.sqrt(r2), h)
+    return -coef * (correction * grad_w_spiky(r, h)) - (
+        boundary_viscosity * psi / (rho_i * rest_density) * lap
+    ) * v_i
+
+
+@wp.func
+def ghost_velocity(v: wp.vec3, m: int, no_slip_axes: int) -> wp.vec3:
+    """Velocity of the image of v across the walls of the axes in ``m``: a free-slip wall
+    reverses the normal component, a no-slip wall (its axis in ``no_slip_axes``) the whole
+    velocity; images across several walls compose the reflections."""
+    g = v
+    for a in range(3):
+        if (m >> a) & 1 == 1:
+            if (no_slip_axes >> a) & 1 == 1:
+                g = -g
+            else:
+                g[a] = -g[a]
+    return g
+
+
+@wp.func
+def no_slip_axes(x: wp.vec3, wall_mask: int, planes: wp.vec3, lower: wp.vec3, walls: int) -> int:
+    """Axes (bits) whose near wall, of those in ``wall_mask``, is a no-slip wall (``walls``:
+    bit a the lower wall of axis a, bit 3 + a the upper one)."""
+    axes = int(0)
+    for a in range(3):
+        if (wall_mask >> a) & 1 == 1:
+            bit = a
+            if planes[a] != lower[a]:
+                bit = 3 + a
+            if (walls >> bit) & 1 == 1:
+                axes = axes | (1 << a)
+    return axes
+
+
 @wp.struct
 class ForceQuery:
     """What the force terms know of the fluid particle in slot ``slot`` (and the constants)."""
@@ -97,6 +160,8 @@ class ForceQuery:
     boundary_viscosity: float
     artificial_viscosity: float
     sound_speed: float
+    correction: wp.mat33
+    no_slip: int
 
 
 @wp.struct
@@ -111,8 +176,21 @@ class FluidNeighbour:
 
 
 @functools.cache
-def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_artificial_viscosity: bool):
+def force_terms(
+    with_viscosity: bool,
+    with_solids: bool,
+    with_walls: bool,
+    with_artificial_viscosity: bool,
+    with_correction: bool = False,
+    with_no_slip: bool = False,
+):
     """The pair term of the force loop (and those of the wall images it inlines)."""
+
+    @wp.func
+    def pressure_gradient(r: wp.vec3, q: ForceQuery) -> wp.vec3:
+        if wp.static(with_correction):
+            return q.correction * grad_w_spiky(r, q.h)
+        return grad_w_spiky(r, q.h)
 
     @wp.func
     def ghost_term(n: FluidNeighbour, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
@@ -126,14 +204,32 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
             coef += n.mass * monaghan_pi(
                 q.v - reflect_velocity(n.v, m), r_ghost, q.rho, n.rho, q.artificial_viscosity, q.sound_speed, q.h
             )
-        out -= coef * grad_w_spiky(r_ghost, q.h)
+        out -= coef * pressure_gradient(r_ghost, q)
         if wp.static(with_viscosity):
             lap = lap_w_viscosity(wp.sqrt(r2_ghost), q.h)
-            out += (n.viscosity_coef * lap) * (reflect_velocity(n.v, m) - q.v)
+            if wp.static(with_no_slip):
+                out += (n.viscosity_coef * lap) * (ghost_velocity(n.v, m, q.no_slip) - q.v)
+            else:
+                out += (n.viscosity_coef * lap) * (reflect_velocity(n.v, m) - q.v)
         return out
 
     @wp.func
     def solid_term(psi: float, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
+        if wp.static(with_correction):
+            return a + solid_acceleration_corrected(
+                q.x - image,
+                q.h,
+                psi,
+                q.p_term,
+                q.v,
+                q.rho,
+                q.rest_density,
+                q.boundary_viscosity,
+                q.artificial_viscosity,
+                q.sound_speed,
+                wp.static(with_artificial_viscosity),
+                q.correction,
+            )
         return a + solid_acceleration(
             q.x - image,
             q.h,
@@ -175,9 +271,9 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
                     pressure_coef_ij = n.pressure_coef + m_j * monaghan_pi(
                         q.v - n.v, r, q.rho, n.rho, q.artificial_viscosity, q.sound_speed, q.h
                     )
-                    out -= pressure_coef_ij * grad_w_spiky(r, q.h)
+                    out -= pressure_coef_ij * pressure_gradient(r, q)
                 else:
-                    out -= n.pressure_coef * grad_w_spiky(r, q.h)
+                    out -= n.pressure_coef * pressure_gradient(r, q)
                 if wp.static(with_viscosity):
                     out += (n.viscosity_coef * lap_w_viscosity(wp.sqrt(r2), q.h)) * (n.v - q.v)
             if wp.static(with_walls):
@@ -197,17 +293,30 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
 
 @functools.cache
 def fluid_forces_kernel(
-    with_viscosity: bool, with_solids: bool, walls: str = "none", with_artificial_viscosity: bool = False
+    with_viscosity: bool,
+    with_solids: bool,
+    walls: str = "none",
+    with_artificial_viscosity: bool = False,
+    with_correction: bool = False,
+    no_slip: str = "none",
 ):
     """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
     artificial viscosity) accelerations, over each particle's listed neighbours
     (:func:`~.neighbours.listed_loop`; the grid where the list overflowed).
+    ``with_correction``: the pressure gradient is ``L_i ∇W`` with L_i read from
+    ``packed.correction`` (slot order); ``no_slip`` ("floor", "all") compiles in no-slip
+    ghost velocities for the walls ``model.no_slip_walls`` names (with walls and viscosity).
 
     With ``integrate_dt`` > 0 the kernel also ends the Velocity Verlet step (no pass needs the
     new accelerations before): v += (a + a') dt/2 with ``accelerations_out`` holding a."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
-    loop = listed_loop(force_terms(with_viscosity, with_solids, with_walls, with_artificial_viscosity))
+    with_no_slip = with_walls and with_viscosity and no_slip != "none"
+    loop = listed_loop(
+        force_terms(
+            with_viscosity, with_solids, with_walls, with_artificial_viscosity, with_correction, with_no_slip
+        )
+    )
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_fluid_forces(
@@ -249,6 +358,10 @@ def fluid_forces_kernel(
         q.wall_loop_end = int(1)
         if q.wall_mask != 0:
             q.wall_loop_end = 8
+        if wp.static(with_correction):
+            q.correction = packed.correction[k]
+        if wp.static(with_no_slip):
+            q.no_slip = no_slip_axes(q.x, q.wall_mask, q.planes, model.lower, model.no_slip_walls)
         count = packed.neighbour_count[k]
         a = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, model.gravity)
         if integrate_dt > 0.0:

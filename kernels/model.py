@@ -36,6 +36,12 @@ class Model:
     """Normal velocity kept (reversed) by the wall projection."""
     surface_tension: float
     """σ [N/m]."""
+    cohesion: float
+    """γ of Akinci et al. 2013 eq. 1 and 4, from σ (:func:`warp_erosion.model.model.akinci_gamma`)."""
+    adhesion: float
+    """β of Akinci et al. 2013 eq. 6, from the work of adhesion W_a."""
+    no_slip_walls: int
+    """Walls with no slip: bit a the lower wall normal to axis a, bit 3 + a the upper one."""
     normal_threshold: float
     """|n| above which a particle counts as surface for the colour-field force [1/m]."""
     xsph: float
@@ -61,3 +67,5 @@ class Packed:
     """Entry m of slot k at m × slots + k; capacity = len / slots."""
     neighbour_count: wp.array(dtype=wp.int32)
     """Neighbours found per slot (above the capacity: the force pass searches again)."""
+    correction: wp.array(dtype=wp.mat33)
+    """Bonet & Lok L_i of each slot (``[fluid].gradient_correction``; unset otherwise)."""

@@ -99,6 +99,11 @@ class DomainConfig:
     restitution: float = param(
         0.2, "Fraction of the normal velocity kept when a particle hits a wall.", "", ge=0, le=1
     )
+    no_slip: Literal["none", "floor", "all"] = param(
+        "none",
+        "Walls whose ghosts carry the reversed tangential velocity too (no slip: the viscosity "
+        'acts as wall friction): "floor" (y = lower.y), "all" walls, or "none" (free slip).',
+    )
 
 
 @dataclass
@@ -155,6 +160,26 @@ class FluidConfig:
         "surface tension (the paper's threshold, made dimensionless by h).",
         "",
         ge=0,
+    )
+    surface_tension_model: Literal["akinci2013", "muller2003"] = param(
+        "akinci2013",
+        'Surface-tension force when σ > 0: "akinci2013", cohesion + curvature terms between '
+        "pairs (Akinci, Akinci & Teschner 2013), which conserve momentum; or the paper's "
+        '"muller2003" colour-field force (Müller et al. 2003), which does not '
+        "(docs/physics.md §12).",
+    )
+    adhesion: float = param(
+        0.0,
+        'Work of adhesion W_a = σ(1 + cos θ) between the fluid and solid samples, for "akinci2013" '
+        "(its adhesion term, Akinci et al. 2013 eq. 6–7); 0 compiles the term out.",
+        "N/m",
+        ge=0,
+    )
+    gradient_correction: Literal["none", "bonet_lok"] = param(
+        "none",
+        'Kernel-gradient correction of the pressure force: "bonet_lok" renormalises ∇W by the '
+        "inverse of Σ_j V_j ∇W_ij ⊗ (x_j - x_i) (Bonet & Lok 1999), exact for linear pressure "
+        "fields but not pairwise antisymmetric (docs/physics.md §5).",
     )
     eos: Literal["tait", "ideal_gas"] = param(
         "tait",

@@ -33,6 +33,14 @@ class Features:
     clamp_negative_pressure: bool
     adaptive: bool
     """``[simulation].time_step = "auto"``: dt chosen anew each frame."""
+    surface_tension_model: str = ""
+    """``[fluid].surface_tension_model`` where σ > 0 ("akinci2013" adds the normals pass), else ""."""
+    adhesion: bool = False
+    """Akinci 2013 adhesion to solid samples: "akinci2013", W_a > 0 and solids in the scene."""
+    gradient_correction: bool = False
+    """``[fluid].gradient_correction = "bonet_lok"``: the renormalisation pass and L_i ∇W."""
+    no_slip: str = "none"
+    """``[domain].no_slip`` where there are walls and a viscosity, else "none"."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
@@ -56,5 +64,14 @@ class Features:
             eos=fluid.eos,
             clamp_negative_pressure=fluid.clamp_negative_pressure,
             adaptive=cfg.simulation.time_step == "auto",
+            surface_tension_model=fluid.surface_tension_model if fluid.surface_tension > 0.0 else "",
+            adhesion=(
+                fluid.surface_tension > 0.0
+                and fluid.surface_tension_model == "akinci2013"
+                and fluid.adhesion > 0.0
+                and solids
+            ),
+            gradient_correction=fluid.gradient_correction == "bonet_lok",
+            no_slip=cfg.domain.no_slip if cfg.domain.walls != "none" else "none",
             config=cfg,
         )

@@ -17,6 +17,33 @@ def eos_coefficients(fluid) -> tuple[float, float]:
     return fluid.stiffness, fluid.rest_pressure
 
 
+COHESION_MOMENT = 21.0 / 28160.0
+"""∫₀¹ x⁴ C̃(x) dx of Akinci's cohesion kernel C(r) = 32/(π h⁹) h⁶ C̃(r/h) (eq. 2)."""
+ADHESION_MOMENT = 0.1165851
+"""∫₀¹ x⁴ Ã(x) dx of Akinci's adhesion kernel A(r) = 0.007 h⁻³ Ã(r/h) (eq. 7), by quadrature."""
+NO_SLIP_WALLS = {"none": 0, "floor": 1 << 1, "all": 0b111111}
+"""``[domain].no_slip`` as the wall bits of :attr:`Model.no_slip_walls`."""
+
+
+def akinci_gamma(sigma: float, rest_density: float, h: float) -> float:
+    """γ of Akinci et al. 2013 (eq. 1) for a surface tension σ [N/m].
+
+    A pair force f(r) = γ m_i m_j C(r) between the mass elements of a fluid of density ρ0 has
+    the surface energy σ = (π/8) ρ0² ∫ f r⁴ dr / (m_i m_j) (the Kirkwood–Buff / Fowler integral
+    of a pair force over two half-spaces, g(r) = 1), = 4 γ ρ0² h² ∫₀¹ x⁴ C̃ dx. Hence
+    γ = σ / (4 ρ0² h² · 21/28160). Akinci takes γ as the user's coefficient and adds the
+    curvature term with the same γ; its contribution is not in this calibration.
+    """
+    return sigma / (4.0 * rest_density**2 * h * h * COHESION_MOMENT)
+
+
+def akinci_beta(work_of_adhesion: float, rest_density: float, h: float) -> float:
+    """β of Akinci et al. 2013 (eq. 6) for a work of adhesion W_a [N/m]: two unlike half-spaces
+    with the pair force β m_i Ψ_b A(r) bind with W_a = (π/4) ρ0² ∫ A r⁴ dr · β
+    = (π/4) · 0.007 ρ0² h² ∫₀¹ x⁴ Ã dx · β."""
+    return work_of_adhesion / (0.25 * 3.141592653589793 * 0.007 * rest_density**2 * h * h * ADHESION_MOMENT)
+
+
 def build_model(scene, sound_speed: float, device) -> Model:
     """The model struct of ``scene`` on ``device``; ``sound_speed`` is the EOS's c (the
     artificial viscosity's and the acoustic step limit's)."""
@@ -35,6 +62,9 @@ def build_model(scene, sound_speed: float, device) -> Model:
     m.upper = wp.vec3(*cfg.domain.upper)
     m.restitution = cfg.domain.restitution
     m.surface_tension = fluid.surface_tension
+    m.cohesion = akinci_gamma(fluid.surface_tension, fluid.rest_density, fluid.smoothing_length)
+    m.adhesion = akinci_beta(fluid.adhesion, fluid.rest_density, fluid.smoothing_length)
+    m.no_slip_walls = NO_SLIP_WALLS[cfg.domain.no_slip]
     m.normal_threshold = fluid.surface_threshold / fluid.smoothing_length
     m.xsph = fluid.xsph
     rates = [obj.config.erosion_rate for obj in scene.solids] or [0.0]

@@ -1,16 +1,18 @@
 """The order of every pass: a stage runs, in this order, the passes that name it.
 
-    setup        neighbour_grid, boundary_volume, gather, density_pressure, fluid_forces,
-                 surface_tension, exposure
+    setup        neighbour_grid, boundary_volume, gather, density_pressure, gradient_correction,
+                 fluid_forces, surface_normals, surface_tension, exposure
     frame start  reorder, neighbour_grid
     step         xsph, integrate_positions (walls fused), neighbour_grid, gather,
-                 density_pressure, fluid_forces, surface_tension, integrate_velocities, erosion
+                 density_pressure, gradient_correction, fluid_forces, surface_normals,
+                 surface_tension, integrate_velocities, erosion
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
                  fluid_in_solids
     check        stability_check
 """
 
 from .erosion import DETACH, EROSION, EROSION_FLUSH, EXPOSURE
+from .fidelity import GRADIENT_CORRECTION, SURFACE_NORMALS
 from .frame import FLUID_IN_SOLIDS, REORDER, STABILITY_CHECK
 from .sph import (
     BOUNDARY_VOLUME,
@@ -36,7 +38,9 @@ PIPELINE = (
     BOUNDARY_VOLUME,
     GATHER,
     DENSITY_PRESSURE,
+    GRADIENT_CORRECTION,
     FLUID_FORCES,
+    SURFACE_NORMALS,
     SURFACE_TENSION,
     INTEGRATE_VELOCITIES,
     EROSION,

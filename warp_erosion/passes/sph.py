@@ -6,6 +6,7 @@ from ..kernels import boundary as k_boundary
 from ..kernels import density as k_density
 from ..kernels import forces as k_forces
 from ..kernels import integrate as k_integrate
+from .fidelity import akinci, launch_akinci_tension
 from .registry import PassSpec, verlet_in_force_kernel
 
 
@@ -61,7 +62,9 @@ def accelerations_out(ws):
 
 def _fluid_forces(ws) -> None:
     f = ws.features
-    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity)
+    kernel = k_forces.fluid_forces_kernel(
+        f.viscosity, f.solids, f.walls, f.artificial_viscosity, f.gradient_correction, f.no_slip
+    )
     out, integrate_dt = accelerations_out(ws)
     ws.launch(
         "fluid_forces",
@@ -72,6 +75,9 @@ def _fluid_forces(ws) -> None:
 
 def _surface_tension(ws) -> None:
     out, _ = accelerations_out(ws)
+    if akinci(ws.features):
+        launch_akinci_tension(ws, out)
+        return
     ws.launch("surface_tension", k_forces.add_surface_tension, [ws.model, ws.grid, ws.state.struct, out])
 
 
@@ -100,7 +106,21 @@ def _forces_reason(sim) -> str:
         text += f" + artificial viscosity α = {fl.artificial_viscosity:g}"
     if f.solids:
         text += " + solid pressure/friction"
+    if f.gradient_correction:
+        text += "; ∇W renormalised (Bonet & Lok 1999)"
+    if f.no_slip != "none" and f.viscosity:
+        text += f"; no-slip walls: {f.no_slip}"
     return text
+
+
+def _tension_reason(sim) -> str:
+    fl = sim.config.fluid
+    if akinci(sim.features):
+        text = f"Akinci 2013 cohesion + curvature, σ = {fl.surface_tension:g} N/m"
+        if sim.features.adhesion:
+            text += f", adhesion W_a = {fl.adhesion:g} N/m"
+        return text
+    return f"Müller 2003 colour field, σ = {fl.surface_tension:g} N/m"
 
 
 def _density_reason(sim) -> str:
@@ -185,7 +205,7 @@ SURFACE_TENSION = PassSpec(
     ("setup", "step"),
     "add_surface_tension",
     lambda f: f.surface_tension,
-    lambda sim: f"colour field, σ = {sim.config.fluid.surface_tension:g} N/m",
+    _tension_reason,
     _surface_tension,
     why_not=lambda sim: "[fluid].surface_tension = 0",
     adds_acceleration=True,
