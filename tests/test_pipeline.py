@@ -39,6 +39,8 @@ def test_zero_surface_tension_launches_no_surface_tension_kernel(device):
     without = _launches_of_one_step(_scene(fluid__surface_tension=0.0), device)
     assert with_st.pop("surface_tension") == 1
     assert "surface_tension" not in without
+    assert with_st.pop("surface_normals") == 1  # Akinci 2013, the default model
+    assert "surface_normals" not in without
     # Without it the force kernel also updates the velocities (nothing adds to a' after it).
     assert with_st.pop("integrate_velocities") == 1
     assert "integrate_velocities" not in without

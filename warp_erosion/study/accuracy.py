@@ -35,14 +35,16 @@ def run_dam_break(
     device: str = "cpu",
     t_end: float = 3.4,
     reference: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    no_slip: str = "none",
 ) -> dict:
     """One dam-break run up to dimensionless time ``t_end``, its front errors and wall time.
 
     Wall time covers the stepping and the per-frame front read-back, not the scene set-up or the
     kernel compile. A blow-up ends the run; its row carries the message and NaN errors.
+    ``no_slip = "floor"`` runs it with a no-slip floor (``[domain].no_slip``).
     """
     reference = load_martin_moyce() if reference is None else reference
-    scene = dam_break_scene(spacing, cfl, eos)
+    scene = dam_break_scene(spacing, cfl, eos, no_slip=no_slip)
     sim = study_simulation(scene, device)
     cfg = sim.config
     block = cfg.fluid.block[0]
@@ -79,6 +81,7 @@ def run_dam_break(
     return {
         "case": "dam_break",
         "eos": eos,
+        "no_slip": no_slip,
         "spacing": s,
         "cfl": cfg.simulation.cfl,
         "particles": sim.particle_count,
@@ -117,8 +120,10 @@ def run_hydrostatic(
     free_time: float = 0.6,
     height: float = 0.3,
     sound_speed: float = 25.0,
+    gradient_correction: str = "none",
 ) -> dict:
-    """A hydrostatic column: relax, run free, then measure against p = ρ0 g (H - y).
+    """A hydrostatic column: relax, run free, then measure against p = ρ0 g (H - y);
+    ``gradient_correction`` ("none", "bonet_lok") is the scene's ``[fluid].gradient_correction``.
 
     The lattice starts at rest density everywhere, not in hydrostatic balance: it falls, and its
     lowest acoustic mode (period 4H/c) is damped only by the artificial viscosity, over ~10 s.
@@ -131,11 +136,15 @@ def run_hydrostatic(
     Measured over interior particles (y < H - h, clear of the free surface, whose kernel is
     truncated): ``error`` = L2 relative error ||p - p_ref|| / ||p_ref|| of the particle
     pressures with H the settled surface height (mean over snapshots); ``profile_error`` the
-    same for layer means (one spacing thick); ``density_error`` max |ρ/ρ0 - 1| (max over
+    same for layer means (one spacing thick); ``pressure_slope`` -dp/dy of a least-squares line
+    through the interior pressures over ρ0 g (1 = exact, independent of where H is read);
+    ``density_error`` max |ρ/ρ0 - 1| (max over
     snapshots); ``height_drift`` (H - H0)/H0 at the end, the volume drift (the box fixes the
     cross-section); ``v_max`` the largest speed seen in the snapshots.
     """
-    scene = hydrostatic_scene(spacing, cfl, eos, height=height, sound_speed=sound_speed)
+    scene = hydrostatic_scene(
+        spacing, cfl, eos, height=height, sound_speed=sound_speed, gradient_correction=gradient_correction
+    )
     sim = study_simulation(scene, device)
     cfg = sim.config
     x0 = sim.positions()
@@ -168,6 +177,7 @@ def run_hydrostatic(
     row = {
         "case": "hydrostatic",
         "eos": eos,
+        "correction": gradient_correction,
         "spacing": spacing,
         "cfl": cfg.simulation.cfl,
         "particles": sim.particle_count,
@@ -179,7 +189,7 @@ def run_hydrostatic(
         "status": status,
         "snapshots": len(snapshots),
     }
-    keys = ("error", "profile_error", "pressure_ratio", "density_error", "height_drift", "v_max")
+    keys = ("error", "profile_error", "pressure_ratio", "pressure_slope", "density_error", "height_drift", "v_max")
     if status != "ok" or not snapshots:
         return row | dict.fromkeys(keys, math.nan)
     table = {k: np.array([snap[k] for snap in snapshots]) for k in keys}
@@ -187,6 +197,7 @@ def run_hydrostatic(
         "error": float(table["error"].mean()),
         "profile_error": float(table["profile_error"].mean()),
         "pressure_ratio": float(table["pressure_ratio"].mean()),
+        "pressure_slope": float(table["pressure_slope"].mean()),
         "density_error": float(table["density_error"].max()),
         "height_drift": float(table["height_drift"][-1] / h0 - 1.0),
         "v_max": float(table["v_max"].max()),
@@ -209,6 +220,7 @@ def _hydrostatic_errors(sim: Simulation, top_count: int, spacing: float) -> dict
         "error": float(np.linalg.norm(pi - ri) / np.linalg.norm(ri)),
         "profile_error": float(np.linalg.norm(means[:, 0] - means[:, 1]) / np.linalg.norm(means[:, 1])),
         "pressure_ratio": float(pi.sum() / ri.sum()),
+        "pressure_slope": float(-np.polyfit(y[interior], pi, 1)[0] / (rho0 * g)),
         "density_error": float(np.max(np.abs(rho[interior] / rho0 - 1.0))),
         "height_drift": surface,
         "v_max": float(np.linalg.norm(sim.velocities(), axis=1).max()),
@@ -266,6 +278,10 @@ class AccuracyPlan:
     hydro_cfls: tuple[float, ...] = (0.25, 0.5, 1.0)
     hydro_relax: float = 0.4
     hydro_free: float = 0.6
+    hydro_corrections: tuple[str, ...] = ("none", "bonet_lok")
+    """``[fluid].gradient_correction`` values each hydrostatic setting runs with."""
+    dam_no_slip: tuple[tuple[float, float], ...] = ((0.02, 1.0), (0.2 / 15, 1.0), (0.01, 1.0), (0.01, 0.4))
+    """(spacing, cfl) runs with a no-slip floor (Tait), beside the free-slip ones."""
     sample_counts: tuple[int, ...] = (10**3, 10**4, 10**5, 10**6, 10**7)
     blue_noise_counts: tuple[int, ...] = (10**3, 10**4, 10**5)
 
@@ -280,6 +296,7 @@ class AccuracyPlan:
             hydro_cfls=(0.5, 1.0),
             hydro_relax=0.2,
             hydro_free=0.3,
+            dam_no_slip=((0.02, 1.0),),
             sample_counts=(10**3, 10**4, 10**5),
             blue_noise_counts=(10**3, 10**4),
         )
@@ -296,15 +313,26 @@ def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callab
                 run_dam_break, spacing, cfl, eos, t_end=plan.dam_t_end, reference=reference
             )
             cases.append(("dam_break", f"dam_break   {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
-    for eos in plan.eos:
-        for spacing in plan.hydro_spacings:
-            for cfl in plan.hydro_cfls:
-                run = functools.partial(
-                    run_hydrostatic, spacing, cfl, eos, relax_time=plan.hydro_relax, free_time=plan.hydro_free
-                )
-                cases.append(
-                    ("hydrostatic", f"hydrostatic {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g}", run)
-                )
+    for spacing, cfl in plan.dam_no_slip:
+        run = functools.partial(
+            run_dam_break, spacing, cfl, "tait", t_end=plan.dam_t_end, reference=reference, no_slip="floor"
+        )
+        cases.append(("dam_break", f"dam_break   tait no-slip floor spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
+    for correction in plan.hydro_corrections:
+        for eos in plan.eos:
+            for spacing in plan.hydro_spacings:
+                for cfl in plan.hydro_cfls:
+                    run = functools.partial(
+                        run_hydrostatic,
+                        spacing,
+                        cfl,
+                        eos,
+                        relax_time=plan.hydro_relax,
+                        free_time=plan.hydro_free,
+                        gradient_correction=correction,
+                    )
+                    name = f"hydrostatic {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g} ∇W {correction}"
+                    cases.append(("hydrostatic", name, run))
     for method, counts in (("random", plan.sample_counts), ("blue_noise", plan.blue_noise_counts)):
         for count in counts:
             cases.append(
@@ -315,10 +343,11 @@ def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callab
 
 def _summary(kind: str, row: dict) -> str:
     if kind == "dam_break":
-        return f"{row['wall_s']:7.2f} s  MAE {row['mae']:.3f}  {row['status']}"
+        return f"{row['wall_s']:7.2f} s  MAE {row['mae']:.3f}  bias {row['bias']:+.3f}  {row['status']}"
     if kind == "hydrostatic":
         return (
-            f"{row['wall_s']:7.2f} s  p L2 {row['error']:.3f}  max|ρ/ρ0-1| {row['density_error']:.4f}  "
+            f"{row['wall_s']:7.2f} s  p L2 {row['error']:.3f}  slope {row['pressure_slope']:.4f}  "
+            f"max|ρ/ρ0-1| {row['density_error']:.4f}  "
             f"{row['status']}"
         )
     return f"{row['wall_s'] * 1e3:9.2f} ms  TV {row['error']:.4f}"
@@ -354,14 +383,15 @@ def accuracy_study(
 
 def add_self_convergence(rows: list[dict]) -> None:
     """Add ``self_error`` to dam-break rows: the mean |Z - Z_ref| over the frames, against the
-    run of the same EOS with the finest spacing (then the smallest cfl), flagged ``reference``.
+    run of the same EOS and floor with the finest spacing (then the smallest cfl), flagged
+    ``reference``.
 
     The error against the experiment does not fall with resolution here (the inviscid surge
     runs ahead of Martin & Moyce's, more so as numerical dissipation shrinks), so this is the
     measure of the numerical error that a finer spacing or a smaller step buys down.
     """
-    for eos in {r["eos"] for r in rows}:
-        runs = [r for r in rows if r["eos"] == eos and r["status"] == "ok"]
+    for eos, floor in {(r["eos"], r.get("no_slip", "none")) for r in rows}:
+        runs = [r for r in rows if (r["eos"], r.get("no_slip", "none")) == (eos, floor) and r["status"] == "ok"]
         if not runs:
             continue
         ref = min(runs, key=lambda r: (r["spacing"], r["cfl"]))

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from .findings import correction_findings, no_slip_findings
 from .metrics import spiky_gradient_moment
 from .stability import ENERGY_GAIN_LIMIT
 
@@ -57,10 +58,20 @@ _RUN_HEADER = ["EOS", "spacing [m]", "particles", "cfl", "dt [s]", "steps", "wal
 """The leading columns of the dam-break and hydrostatic tables: the run's setting and cost."""
 
 
+def _variant(r: dict) -> str:
+    """The EOS of a run and the option it varies: a no-slip floor, a gradient correction."""
+    extra = []
+    if r.get("no_slip", "none") != "none":
+        extra.append(f"no-slip {r['no_slip']}")
+    if r.get("correction", "none") != "none":
+        extra.append(f"∇W {r['correction']}")
+    return ", ".join([r["eos"], *extra])
+
+
 def _run_cells(r: dict) -> list[str]:
     """The cells under :data:`_RUN_HEADER` for one run."""
     return [
-        r["eos"],
+        _variant(r),
         f"{r['spacing']:.3g}",
         str(r["particles"]),
         f"{r['cfl']:g}",
@@ -73,7 +84,7 @@ def _run_cells(r: dict) -> list[str]:
 def _setting(row: dict) -> str:
     if row["case"] == "sampling":
         return f"{row['method']}, N = {row['count']:.0e}"
-    return f"{row['eos']}, spacing {row['spacing']:.3g} m, cfl {row['cfl']:g}"
+    return f"{_variant(row)}, spacing {row['spacing']:.3g} m, cfl {row['cfl']:g}"
 
 
 def run_metadata(device: str, command: str) -> dict[str, str]:
@@ -156,6 +167,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
                 "p L2 (particles)",
                 "p L2 (layer means)",
                 "p / p_ref",
+                "-dp/dy / ρ0 g",
                 "max |ρ/ρ0 - 1|",
                 "height drift",
                 "v_max end [m/s]",
@@ -167,6 +179,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
                     _fmt(r["error"]) if r["status"] == "ok" else r["status"],
                     _fmt(r["profile_error"]),
                     _fmt(r.get("pressure_ratio"), ".3f"),
+                    _fmt(r.get("pressure_slope"), ".4f"),
                     _fmt(r["density_error"], ".4f"),
                     _fmt(r["height_drift"], "+.4f"),
                     _fmt(r["v_max"]),
@@ -215,7 +228,7 @@ def _spread(values: Iterable[float]) -> float:
 def accuracy_findings(results: dict[str, list[dict]]) -> list[str]:
     """Plain statements read off ``results`` (so they stay true when the study is rerun)."""
     out = []
-    dam = [r for r in results["dam_break"] if r["status"] == "ok"]
+    dam = [r for r in results["dam_break"] if r["status"] == "ok" and r.get("no_slip", "none") == "none"]
     if dam:
         by_spacing = {}
         for r in dam:
@@ -248,7 +261,8 @@ def accuracy_findings(results: dict[str, list[dict]]) -> list[str]:
             f"{cfl_spread:.3f} between cfl values, and between the two EOS by at most {eos_spread:.3f}; "
             "cfl = 1 is stable and the cheapest."
         )
-    hydro = [r for r in results["hydrostatic"] if r["status"] == "ok"]
+    out += no_slip_findings(results["dam_break"])
+    hydro = [r for r in results["hydrostatic"] if r["status"] == "ok" and r.get("correction", "none") == "none"]
     if hydro:
         ratio = np.mean([r.get("pressure_ratio", math.nan) for r in hydro])
         out.append(
@@ -268,6 +282,7 @@ def accuracy_findings(results: dict[str, list[dict]]) -> list[str]:
             "above for where that goes) and keeps ringing at "
             f"{min(r['v_max'] for r in hydro):.2g}–{max(r['v_max'] for r in hydro):.2g} m/s."
         )
+    out += correction_findings(results["hydrostatic"])
     rand = [r for r in results["sampling"] if r["method"] == "random"]
     blue = [r for r in results["sampling"] if r["method"] == "blue_noise"]
     times = {r["count"]: r["wall_s"] for r in rand}

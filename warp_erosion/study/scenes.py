@@ -59,6 +59,7 @@ def dam_break_scene(
     eos: str = "tait",
     *,
     time_step: float | str | None = None,
+    no_slip: str = "none",
 ) -> dict:
     """scenes/dam_break.toml with the given overrides, output at :data:`FRONT_FPS`.
 
@@ -88,7 +89,10 @@ def dam_break_scene(
         simulation["cfl"] = cfl
     if time_step is not None:
         simulation["time_step"] = time_step
-    return deep_merge(data, {"simulation": simulation, "fluid": fluid, "domain": {"upper": domain_upper}})
+    domain: dict[str, Any] = {"upper": domain_upper}
+    if no_slip != "none":
+        domain["no_slip"] = no_slip
+    return deep_merge(data, {"simulation": simulation, "fluid": fluid, "domain": domain})
 
 
 def hydrostatic_scene(
@@ -100,10 +104,12 @@ def hydrostatic_scene(
     height: float = 0.3,
     depth: float = 0.06,
     sound_speed: float = 25.0,
+    gradient_correction: str = "none",
 ) -> dict:
     """A column ``width × height × depth`` [m] (each rounded to whole lattice layers) filling
     the bottom of a closed box 1.3 × as tall, water-like (μ = 0.01 Pa·s as the dam break),
-    Tait with c or ideal gas with k = c²."""
+    Tait with c or ideal gas with k = c²; ``gradient_correction`` is
+    ``[fluid].gradient_correction``."""
     width, height, depth = (_whole_layers(v, spacing) for v in (width, height, depth))
     return {
         "name": "hydrostatic_column",
@@ -120,6 +126,7 @@ def hydrostatic_scene(
             "eos": eos,
             "sound_speed": sound_speed,
             "stiffness": sound_speed**2,
+            **({"gradient_correction": gradient_correction} if gradient_correction != "none" else {}),
             "block": [{"shape": "box", "lower": [0.0, 0.0, 0.0], "upper": [width, height, depth]}],
         },
     }
