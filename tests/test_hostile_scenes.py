@@ -102,6 +102,23 @@ CORPUS: dict[str, tuple[dict, str]] = {
         r'\[output\]\.usd = "scene\.abc": expected a file name ending in \.usdc',
     ),
     # Numbers that float32 cannot hold, and derived quantities that overflow it.
+    "unknown surface-tension model": (
+        {"fluid": {**FLUID, "surface_tension": 0.07, "surface_tension_model": "akinci"}},
+        r'\[fluid\]\.surface_tension_model = "akinci": expected one of "akinci2013", "muller2003"',
+    ),
+    "negative adhesion": ({"fluid": {**FLUID, "adhesion": -1.0}}, r"\[fluid\]\.adhesion = -1\.0: expected a value ≥ 0"),
+    "adhesion beyond float32 once scaled": (
+        {"fluid": {**FLUID, "rest_density": 1.0, "adhesion": 1e36}},
+        r"\[fluid\]\.adhesion = 1e\+36: Akinci's β",
+    ),
+    "unknown gradient correction": (
+        {"fluid": {**FLUID, "gradient_correction": "yes"}},
+        r'\[fluid\]\.gradient_correction = "yes": expected one of "none", "bonet_lok"',
+    ),
+    "unknown no-slip walls": (
+        {"fluid": FLUID, "domain": {"no_slip": True}},
+        r'\[domain\]\.no_slip = True: expected one of "none", "floor", "all"',
+    ),
     "velocity beyond float32": (
         {"fluid": {"block": [{**BOX, "velocity": [1e39, 0, 0]}]}},
         r"\[fluid\.block\]\[0\]\.velocity = \[1e\+39, 0, 0\]: expected numbers that float32",

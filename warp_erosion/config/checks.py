@@ -328,6 +328,8 @@ def _check_derived_float32(config: SceneConfig) -> None:
         ("[simulation].max_speed", vmax, "max_speed / fps, the path of a frame at that speed", vmax * dt),
         ("[fluid].viscosity", mu, "μ/ρ0 · max_speed/h², the viscous acceleration scale", mu / rho * vmax / (h * h)),
         ("[fluid].surface_tension", sigma, "σ/(ρ0 h²), the surface-tension acceleration scale", sigma / (rho * h * h)),
+        ("[fluid].surface_tension", sigma, "Akinci's γ = σ/(4 ρ0² h² · 21/28160)", sigma / (4 * rho * rho * h * h * 21 / 28160)),
+        ("[fluid].adhesion", fluid.adhesion, "Akinci's β = W_a/(π/4 · 0.007 ρ0² h² · 0.1166)", fluid.adhesion / (0.25 * math.pi * 0.007 * rho * rho * h * h * 0.1166)),
     ]
     if fluid.eos == "tait":
         terms += [

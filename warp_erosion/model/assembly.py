@@ -159,6 +159,19 @@ def _grid_bytes_per_particle() -> int:
     return sum(a.capacity for a in arrays) // n
 
 
+OPTIONAL_PACKED = ("correction",)  # allocated only when asked: option_bytes_per_particle
+
+
+def option_bytes_per_particle(config: SceneConfig) -> int:
+    """Device bytes per particle of the options a scene switches on: the Bonet & Lok matrices
+    (a mat33, ``[fluid].gradient_correction``) and the Akinci 2013 normals (a vec3, σ > 0)."""
+    fluid = config.fluid
+    extra = 36 if fluid.gradient_correction != "none" else 0
+    if fluid.surface_tension > 0.0 and fluid.surface_tension_model == "akinci2013":
+        extra += 12
+    return extra
+
+
 def solver_bytes_per_particle(smoothing_ratio: float) -> int:
     """Device bytes the solver allocates per particle at ``smoothing_ratio`` = h / spacing,
     from its layout: every field of :data:`~warp_erosion.kernels.fields.FIELDS`, the frame
@@ -175,7 +188,9 @@ def solver_bytes_per_particle(smoothing_ratio: float) -> int:
     reorder = sum(size(f.dtype) for f in FIELDS if f.persistent)
     lists = default_list_capacity(smoothing_ratio)
     packed = sum(
-        size(v.type.dtype) * (lists if name == "neighbours" else 1) for name, v in Packed.vars.items()
+        size(v.type.dtype) * (lists if name == "neighbours" else 1)
+        for name, v in Packed.vars.items()
+        if name not in OPTIONAL_PACKED
     )
     return fields + reorder + packed + _grid_bytes_per_particle()
 
@@ -186,7 +201,8 @@ def solver_memory_bytes(count: float, config: SceneConfig) -> float:
     finer of the solver's defaults; the grid caps its cells per particle, :func:`grid_shape`)."""
     h = config.fluid.smoothing_length
     _, dims = grid_shape(config.domain.lower, config.domain.upper, 0.5 * h, int(min(count, 2**62)))
-    return count * solver_bytes_per_particle(config.fluid.smoothing_ratio) + 8.0 * math.prod(dims)
+    per_particle = solver_bytes_per_particle(config.fluid.smoothing_ratio) + option_bytes_per_particle(config)
+    return count * per_particle + 8.0 * math.prod(dims)
 
 
 def device_memory_bytes(device) -> int:
@@ -259,7 +275,7 @@ def check_scene_size(config: SceneConfig, meshes: dict[str, PlacedMesh], device=
     device = wp.get_device(device)
     need, have = solver_memory_bytes(total, config), device_memory_bytes(device)
     if have and need > have:
-        per = solver_bytes_per_particle(config.fluid.smoothing_ratio)
+        per = solver_bytes_per_particle(config.fluid.smoothing_ratio) + option_bytes_per_particle(config)
         raise SceneError(
             f"{key} = {spacing!r}: the scene's ~{total:.3g} particles ({parts}) need ~{need / 2**30:.3g} GiB "
             f"on {device} ({per} B each), more than its {have / 2**30:.3g} GiB; use a larger spacing, or "

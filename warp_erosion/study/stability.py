@@ -146,7 +146,26 @@ STABILITY_CASES: tuple[StabilityCase, ...] = (
         {"fluid": {"clamp_negative_pressure": False}},
         gains_energy="tensile pressure pulls particles into clumps (physics.md §4)",
     ),
-    StabilityCase("surface tension of water σ = 0.0728 N/m", {"fluid": {"surface_tension": 0.0728}}),
+    StabilityCase(
+        "surface tension of water σ = 0.0728 N/m, Akinci 2013 (the default model)",
+        {"fluid": {"surface_tension": 0.0728, "surface_tension_model": "akinci2013"}},
+        requires=("fluid.surface_tension_model",),
+    ),
+    StabilityCase(
+        "surface tension of water σ = 0.0728 N/m, Müller 2003 colour field",
+        {"fluid": {"surface_tension": 0.0728, "surface_tension_model": "muller2003"}},
+        requires=("fluid.surface_tension_model",),
+    ),
+    StabilityCase(
+        "strong surface tension σ = 1 N/m, Akinci 2013",
+        {"fluid": {"surface_tension": 1.0, "surface_tension_model": "akinci2013"}},
+        requires=("fluid.surface_tension_model",),
+    ),
+    StabilityCase(
+        "strong surface tension σ = 1 N/m, Müller 2003 colour field",
+        {"fluid": {"surface_tension": 1.0, "surface_tension_model": "muller2003"}},
+        requires=("fluid.surface_tension_model",),
+    ),
     StabilityCase(
         "single particle falling onto the floor",
         _blocks({"shape": "box", "lower": [0.19, 0.19, 0.03], "upper": [0.21, 0.21, 0.05]}),
