@@ -126,7 +126,9 @@ def correction_kernel(with_solids: bool, walls: str = "none"):
         q.wall_loop_end = int(1)
         if q.wall_mask != 0:
             q.wall_loop_end = 8
-        m = wp.static(loop)(grid, q.x, q.h, packed.neighbours, packed.neighbour_count[k], k, packed, q, wp.mat33(0.0))
+        m = wp.static(loop)(
+            grid, q.x, q.h, packed.neighbours, packed.neighbour_count[k], k, packed, q, wp.mat33(0.0)
+        )
         det = wp.determinant(m)
         if det >= DET_FLOOR and m[0, 0] > 0.0 and m[1, 1] > 0.0 and m[2, 2] > 0.0:
             correction_out[k] = wp.inverse(m)

@@ -106,9 +106,10 @@ def solid_acceleration_corrected(
     if with_alpha:
         coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
     lap = lap_w_viscosity(wp.sqrt(r2), h)
-    return -coef * (correction * grad_w_spiky(r, h)) - (
-        boundary_viscosity * psi / (rho_i * rest_density) * lap
-    ) * v_i
+    return (
+        -coef * (correction * grad_w_spiky(r, h))
+        - (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
+    )
 
 
 @wp.func
@@ -202,7 +203,13 @@ def force_terms(
         coef = n.pressure_coef
         if wp.static(with_artificial_viscosity):
             coef += n.mass * monaghan_pi(
-                q.v - reflect_velocity(n.v, m), r_ghost, q.rho, n.rho, q.artificial_viscosity, q.sound_speed, q.h
+                q.v - reflect_velocity(n.v, m),
+                r_ghost,
+                q.rho,
+                n.rho,
+                q.artificial_viscosity,
+                q.sound_speed,
+                q.h,
             )
         out -= coef * pressure_gradient(r_ghost, q)
         if wp.static(with_viscosity):
@@ -399,7 +406,9 @@ def colour_field(grid: CellGrid, h: float, state: State, x: wp.vec3) -> wp.vec4:
 
 
 @wp.kernel
-def add_surface_tension(model: Model, grid: CellGrid, state: State, accelerations_out: wp.array(dtype=wp.vec3)):
+def add_surface_tension(
+    model: Model, grid: CellGrid, state: State, accelerations_out: wp.array(dtype=wp.vec3)
+):
     """Adds the colour-field surface-tension acceleration to ``accelerations_out``."""
     i = grid.order[wp.tid()]
     if state.phase[i] != FLUID:

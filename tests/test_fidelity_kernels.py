@@ -6,7 +6,6 @@ an empty set on their own."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import reference_fidelity as rf
 import reference_sph as ref
 import warp as wp

@@ -106,7 +106,10 @@ CORPUS: dict[str, tuple[dict, str]] = {
         {"fluid": {**FLUID, "surface_tension": 0.07, "surface_tension_model": "akinci"}},
         r'\[fluid\]\.surface_tension_model = "akinci": expected one of "akinci2013", "muller2003"',
     ),
-    "negative adhesion": ({"fluid": {**FLUID, "adhesion": -1.0}}, r"\[fluid\]\.adhesion = -1\.0: expected a value ≥ 0"),
+    "negative adhesion": (
+        {"fluid": {**FLUID, "adhesion": -1.0}},
+        r"\[fluid\]\.adhesion = -1\.0: expected a value ≥ 0",
+    ),
     "adhesion beyond float32 once scaled": (
         {"fluid": {**FLUID, "rest_density": 1.0, "adhesion": 1e36}},
         r"\[fluid\]\.adhesion = 1e\+36: Akinci's β",

@@ -20,7 +20,11 @@ def _normals(ws) -> wp.array:
 
 
 def _surface_normals(ws) -> None:
-    ws.launch("surface_normals", k_tension.compute_akinci_normals, [ws.model, ws.grid, ws.state.struct, _normals(ws)])
+    ws.launch(
+        "surface_normals",
+        k_tension.compute_akinci_normals,
+        [ws.model, ws.grid, ws.state.struct, _normals(ws)],
+    )
 
 
 def launch_akinci_tension(ws, out: wp.array) -> None:

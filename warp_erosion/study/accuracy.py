@@ -189,7 +189,15 @@ def run_hydrostatic(
         "status": status,
         "snapshots": len(snapshots),
     }
-    keys = ("error", "profile_error", "pressure_ratio", "pressure_slope", "density_error", "height_drift", "v_max")
+    keys = (
+        "error",
+        "profile_error",
+        "pressure_ratio",
+        "pressure_slope",
+        "density_error",
+        "height_drift",
+        "v_max",
+    )
     if status != "ok" or not snapshots:
         return row | dict.fromkeys(keys, math.nan)
     table = {k: np.array([snap[k] for snap in snapshots]) for k in keys}
@@ -317,7 +325,9 @@ def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callab
         run = functools.partial(
             run_dam_break, spacing, cfl, "tait", t_end=plan.dam_t_end, reference=reference, no_slip="floor"
         )
-        cases.append(("dam_break", f"dam_break   tait no-slip floor spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
+        cases.append(
+            ("dam_break", f"dam_break   tait no-slip floor spacing {spacing:<6.3g} cfl {cfl:<5g}", run)
+        )
     for correction in plan.hydro_corrections:
         for eos in plan.eos:
             for spacing in plan.hydro_spacings:
@@ -336,7 +346,11 @@ def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callab
     for method, counts in (("random", plan.sample_counts), ("blue_noise", plan.blue_noise_counts)):
         for count in counts:
             cases.append(
-                ("sampling", f"sampling    {method:10s} N {count:<9d}", functools.partial(run_sampling, count, method))
+                (
+                    "sampling",
+                    f"sampling    {method:10s} N {count:<9d}",
+                    functools.partial(run_sampling, count, method),
+                )
             )
     return cases
 
@@ -391,7 +405,9 @@ def add_self_convergence(rows: list[dict]) -> None:
     measure of the numerical error that a finer spacing or a smaller step buys down.
     """
     for eos, floor in {(r["eos"], r.get("no_slip", "none")) for r in rows}:
-        runs = [r for r in rows if (r["eos"], r.get("no_slip", "none")) == (eos, floor) and r["status"] == "ok"]
+        runs = [
+            r for r in rows if (r["eos"], r.get("no_slip", "none")) == (eos, floor) and r["status"] == "ok"
+        ]
         if not runs:
             continue
         ref = min(runs, key=lambda r: (r["spacing"], r["cfl"]))

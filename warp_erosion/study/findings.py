@@ -25,7 +25,7 @@ def no_slip_findings(rows: list[dict]) -> list[str]:
         for a, b in sorted(pairs, key=lambda p: (-p[0]["spacing"], p[0]["cfl"]))
     )
     return [
-        "- Dam break with a no-slip floor (`[domain].no_slip = \"floor\"`: the floor's ghosts carry "
+        '- Dam break with a no-slip floor (`[domain].no_slip = "floor"`: the floor\'s ghosts carry '
         "the reversed velocity, so the scene's μ = 0.01 Pa·s acts as wall friction), against the "
         f"free-slip floor at the same setting ({text}). Wall friction at this viscosity holds the "
         "toe back only a little: the surge still runs ahead of Martin & Moyce's. What the "
@@ -52,7 +52,7 @@ def correction_findings(rows: list[dict]) -> list[str]:
         "interior pressures; 1 = exact): "
         f"{plain.mean():.4f} on average without correction ({plain.min():.4f}–{plain.max():.4f}), "
         f"{corrected.mean():.4f} with the Bonet & Lok 1999 renormalisation "
-        f"(`[fluid].gradient_correction = \"bonet_lok\"`; {corrected.min():.4f}–{corrected.max():.4f}, "
+        f'(`[fluid].gradient_correction = "bonet_lok"`; {corrected.min():.4f}–{corrected.max():.4f}, '
         f"within 1% of ρ0 g in {within} of {len(corrected)} runs). The uncorrected excess is the "
         "spiky gradient's moment (the discrete gradient of a linear field is too weak by that "
         "factor); L_i = (Σ V_j ∇W_ij ⊗ (x_j - x_i))⁻¹ makes it exact for linear fields. The "

@@ -262,7 +262,9 @@ def accuracy_findings(results: dict[str, list[dict]]) -> list[str]:
             "cfl = 1 is stable and the cheapest."
         )
     out += no_slip_findings(results["dam_break"])
-    hydro = [r for r in results["hydrostatic"] if r["status"] == "ok" and r.get("correction", "none") == "none"]
+    hydro = [
+        r for r in results["hydrostatic"] if r["status"] == "ok" and r.get("correction", "none") == "none"
+    ]
     if hydro:
         ratio = np.mean([r.get("pressure_ratio", math.nan) for r in hydro])
         out.append(
