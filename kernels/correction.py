@@ -29,8 +29,8 @@ from .smoothing import grad_w_spiky
 wp.set_module_options({"enable_backward": False})
 
 DET_FLOOR = wp.constant(0.05)
-"""det M below which L = I (a full lattice has det M ≈ 0.85 at h = 2 spacings, a flat free
-surface ≈ 0.4)."""
+"""det M below which L = I. On a lattice at h = 2 spacings (V = s³) det M is 0.87 inside, 0.31 in
+the top layer of a flat free surface, 0.11 on an edge and 0.036 at a corner (left uncorrected)."""
 
 
 @wp.struct

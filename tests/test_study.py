@@ -170,6 +170,8 @@ def test_accuracy_command_runs_a_reduced_study_and_writes_its_report(tmp_path, m
         hydro_free=0.05,
         sample_counts=(1000,),
         blue_noise_counts=(1000,),
+        hydro_corrections=("none", "bonet_lok"),
+        dam_no_slip=((0.04, 0.5),),
     )
     monkeypatch.setattr(study.AccuracyPlan, "quick", staticmethod(lambda: tiny))
     monkeypatch.delenv("WARP_EROSION_DATA", raising=False)
@@ -188,10 +190,13 @@ def test_accuracy_command_runs_a_reduced_study_and_writes_its_report(tmp_path, m
     out = capsys.readouterr()
     assert code == 0, out.err
     saved = json.loads((tmp_path / "a.json").read_text())
-    (dam,) = saved["results"]["dam_break"]
+    dam, no_slip = saved["results"]["dam_break"]
     assert dam["status"] == "ok" and dam["points"] >= 3 and math.isfinite(dam["mae"])
+    assert no_slip["no_slip"] == "floor" and no_slip["status"] == "ok"
+    assert [r["correction"] for r in saved["results"]["hydrostatic"]] == ["none", "bonet_lok"]
     report = (tmp_path / "accuracy.md").read_text(encoding="utf-8")
     assert "Martin & Moyce" in report and "<!-- study:cpu:begin -->" in report
+    assert "no-slip floor" in report and "∇W bonet_lok" in report and "-dp/dy / ρ0 g" in report
 
 
 def test_dam_break_front_within_0_3_of_martin_moyce_at_the_default_resolution(device):

@@ -318,7 +318,9 @@ device, each replaced only by a run on that device. Definitions:
 
 - **Dam break**: scenes/dam_break.toml (column a = 0.2 m wide, 2a high, tank 1 m = 5a long,
   6 cm deep; column and depth rounded to whole lattice layers of the spacing), Tait with its c = 25 m/s or ideal gas with k = c² (the same linearised sound speed),
-  output at 120 fps so that the front is read every ΔT ≈ 0.08. The front is the 99.5th
+  output at 120 fps so that the front is read every ΔT ≈ 0.08. Rows marked "no-slip floor"
+  run with `[domain].no_slip = "floor"` (the scene's μ acting as friction on the floor), the
+  others with the free-slip floor. The front is the 99.5th
   percentile of x over the particles less than 2 spacings above the floor, not the largest x:
   a single particle thrown ahead of the surge sets the maximum, while Martin & Moyce read the
   toe of the surge on the floor (column "MAE Z (max x)" shows the maximum's error beside it).
@@ -332,7 +334,10 @@ device, each replaced only by a run on that device. Definitions:
   a while with kinetic damping (v ← v e^(-Δt/τ), τ = 0.02 s), then run free, then measured over
   interior particles (y < H - h): L2 relative error of the particle pressures against
   ρ0 g (H - y) with H the settled surface, the same for layer means, max |ρ/ρ0 - 1|, and the
-  drift of the column height (its volume: the box fixes the cross-section).
+  drift of the column height (its volume: the box fixes the cross-section); "-dp/dy / ρ0 g" is
+  the slope of a least-squares line through the interior pressures over ρ0 g (1 = exact, however
+  H is read). Each setting runs without and with `[fluid].gradient_correction = "bonet_lok"`
+  ("∇W bonet_lok" in the EOS column).
   The relaxation is needed because the lattice starts at rest density, not in hydrostatic
   balance, and the column's lowest acoustic mode is damped only by the artificial viscosity
   (time constant 15–30 s at α = 0.05, estimated from ν ≈ α c ℓ/10 with ℓ = h/2).
