@@ -181,7 +181,7 @@ class Particles:
         split_walls=False,
     ) -> np.ndarray:
         kernel = k_forces.fluid_forces_kernel(
-            viscosity > 0.0, solids, walls, artificial_viscosity > 0.0, split_walls
+            viscosity > 0.0, solids, walls, artificial_viscosity > 0.0, split_walls=split_walls
         )
         out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         self._gather()
