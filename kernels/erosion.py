@@ -58,7 +58,9 @@ def erode_solid_samples(model: Model, grid: CellGrid, dt: float, state: State):
     v_sum = wp.vec3(acc[0], acc[1], acc[2])
     w_sum = acc[3]
     n = state.normals[b]
-    v_t = v_sum - wp.dot(v_sum, n) * n
+    # In the sample's frame: Σ V W (v_i - v_b). A static sample (v_b = 0) subtracts an exact 0.
+    v_rel = v_sum - w_sum * state.velocities[b]
+    v_t = v_rel - wp.dot(v_rel, n) * n
     tau = model.viscosity * wp.length(v_t) / (0.5 * q.h)
     state.shear_stress[b] = tau
     if w_sum > 0.0:

@@ -111,8 +111,16 @@ class FluidNeighbour:
 
 
 @functools.cache
-def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_artificial_viscosity: bool):
-    """The pair term of the force loop (and those of the wall images it inlines)."""
+def force_terms(
+    with_viscosity: bool,
+    with_solids: bool,
+    with_walls: bool,
+    with_artificial_viscosity: bool,
+    with_moving: bool = False,
+):
+    """The pair term of the force loop (and those of the wall images it inlines). With
+    ``with_moving`` a solid sample's friction and artificial viscosity act on the velocity
+    relative to the sample's own, v_i - v_b (moving solids, passes/sources.py)."""
 
     @wp.func
     def ghost_term(n: FluidNeighbour, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
@@ -124,7 +132,13 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
         coef = n.pressure_coef
         if wp.static(with_artificial_viscosity):
             coef += n.mass * monaghan_pi(
-                q.v - reflect_velocity(n.v, m), r_ghost, q.rho, n.rho, q.artificial_viscosity, q.sound_speed, q.h
+                q.v - reflect_velocity(n.v, m),
+                r_ghost,
+                q.rho,
+                n.rho,
+                q.artificial_viscosity,
+                q.sound_speed,
+                q.h,
             )
         out -= coef * grad_w_spiky(r_ghost, q.h)
         if wp.static(with_viscosity):
@@ -140,6 +154,23 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
             psi,
             q.p_term,
             q.v,
+            q.rho,
+            q.rest_density,
+            q.boundary_viscosity,
+            q.artificial_viscosity,
+            q.sound_speed,
+            wp.static(with_artificial_viscosity),
+        )
+
+    @wp.func
+    def moving_solid_term(psi_v: wp.vec4, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
+        v_rel = q.v - wp.vec3(psi_v[1], psi_v[2], psi_v[3])
+        return a + solid_acceleration(
+            q.x - image,
+            q.h,
+            psi_v[0],
+            q.p_term,
+            v_rel,
             q.rho,
             q.rest_density,
             q.boundary_viscosity,
@@ -187,9 +218,15 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
                 )
         if wp.static(with_solids):
             if phase_j == SOLID:  # the sample (m = 0) and its wall images
-                out = wp.static(wall_image_loop(solid_term))(
-                    x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, m_j, q, out
-                )
+                if wp.static(with_moving):
+                    psi_v = wp.vec4(m_j, mj4[0], mj4[1], mj4[2])
+                    out = wp.static(wall_image_loop(moving_solid_term))(
+                        x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, psi_v, q, out
+                    )
+                else:
+                    out = wp.static(wall_image_loop(solid_term))(
+                        x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, m_j, q, out
+                    )
         return out
 
     return term
@@ -197,7 +234,11 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
 
 @functools.cache
 def fluid_forces_kernel(
-    with_viscosity: bool, with_solids: bool, walls: str = "none", with_artificial_viscosity: bool = False
+    with_viscosity: bool,
+    with_solids: bool,
+    walls: str = "none",
+    with_artificial_viscosity: bool = False,
+    with_moving: bool = False,
 ):
     """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
     artificial viscosity) accelerations, over each particle's listed neighbours
@@ -207,7 +248,9 @@ def fluid_forces_kernel(
     new accelerations before): v += (a + a') dt/2 with ``accelerations_out`` holding a."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
-    loop = listed_loop(force_terms(with_viscosity, with_solids, with_walls, with_artificial_viscosity))
+    loop = listed_loop(
+        force_terms(with_viscosity, with_solids, with_walls, with_artificial_viscosity, with_moving)
+    )
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_fluid_forces(
@@ -286,7 +329,9 @@ def colour_field(grid: CellGrid, h: float, state: State, x: wp.vec3) -> wp.vec4:
 
 
 @wp.kernel
-def add_surface_tension(model: Model, grid: CellGrid, state: State, accelerations_out: wp.array(dtype=wp.vec3)):
+def add_surface_tension(
+    model: Model, grid: CellGrid, state: State, accelerations_out: wp.array(dtype=wp.vec3)
+):
     """Adds the colour-field surface-tension acceleration to ``accelerations_out``."""
     i = grid.order[wp.tid()]
     if state.phase[i] != FLUID:

@@ -15,15 +15,15 @@ import warp as wp
 from .boundary import wall_mode
 from .fields import State
 from .model import Model
-from .neighbours import CellGrid, assign_cell, grid_loop
-from .phase import FLUID
+from .neighbours import CellGrid, assign_cell, grid_loop, park_cell
+from .phase import FLUID, INACTIVE
 from .smoothing import w_poly6
 
 wp.set_module_options({"enable_backward": False})
 
 
 @functools.cache
-def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
+def integrate_positions_kernel(with_xsph: bool, walls: str = "none", parking: bool = False):
     """Step 1 of Velocity Verlet, and what follows it on the way, in one pass.
 
     With ``with_xsph`` the XSPH correction is added to v. ``walls`` ("box", "floor", "none")
@@ -31,7 +31,8 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
     on the wall and its normal velocity reflected with the restitution coefficient (the ghost
     particles of the density and force kernels keep particles off the walls; this is the
     backstop). Last, every particle's cell of the neighbour grid is assigned for the sort
-    (``NeighbourGrid.begin`` zeroes the counts before, ``NeighbourGrid.sort`` follows).
+    (``NeighbourGrid.begin`` zeroes the counts before, ``NeighbourGrid.sort`` follows); with
+    ``parking`` an inactive slot goes to the grid's parking cell instead (emitters, sinks).
     """
     with_walls, floor_only = wall_mode(walls)
 
@@ -74,6 +75,10 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
                                 v[a] = -restitution * v[a]
                 state.velocities[i] = v
             state.positions[i] = x
+        if wp.static(parking):
+            if state.phase[i] == INACTIVE:
+                park_cell(grid, i, cell_keys_out, cell_ranks_out, cell_counts)
+                return
         assign_cell(grid, i, x, cell_keys_out, cell_ranks_out, cell_counts)
 
     return integrate_positions

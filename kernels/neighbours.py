@@ -271,6 +271,39 @@ def assign_cells(
     assign_cell(grid, i, positions_in[i], keys_out, ranks_out, cell_counts)
 
 
+@wp.func
+def park_cell(
+    grid: CellGrid,
+    i: int,
+    keys_out: wp.array(dtype=wp.int32),
+    ranks_out: wp.array(dtype=wp.int32),
+    cell_counts: wp.array(dtype=wp.int32),
+):
+    """Enter particle i (an inactive slot) in the parking cell, one past the last: its sorted
+    slots follow every cell's, beyond ``first[cells]``, where no query's rows reach."""
+    c = grid.first.shape[0] - 1
+    keys_out[i] = c
+    ranks_out[i] = wp.atomic_add(cell_counts, c, 1)
+
+
+@wp.kernel
+def assign_cells_parked(
+    grid: CellGrid,
+    positions_in: wp.array(dtype=wp.vec3),
+    phase_in: wp.array(dtype=wp.int32),
+    inactive: int,
+    keys_out: wp.array(dtype=wp.int32),
+    ranks_out: wp.array(dtype=wp.int32),
+    cell_counts: wp.array(dtype=wp.int32),
+):
+    """:func:`assign_cells`, with the slots of phase ``inactive`` parked (:func:`park_cell`)."""
+    i = wp.tid()
+    if phase_in[i] == inactive:
+        park_cell(grid, i, keys_out, ranks_out, cell_counts)
+    else:
+        assign_cell(grid, i, positions_in[i], keys_out, ranks_out, cell_counts)
+
+
 @wp.kernel
 def scatter_to_cells(
     first: wp.array(dtype=wp.int32),
@@ -304,6 +337,31 @@ def order_within_cells(
     rank = int(0)
     for k in range(start, first[c + 1]):
         if arrivals_in[k] < i:
+            rank += 1
+    order_out[start + rank] = i
+
+
+@wp.kernel
+def order_within_cells_parked(
+    first: wp.array(dtype=wp.int32),
+    keys_in: wp.array(dtype=wp.int32),
+    arrivals_in: wp.array(dtype=wp.int32),
+    order_out: wp.array(dtype=wp.int32),
+):
+    """:func:`order_within_cells` where the last cell parks inactive slots: those keep their
+    arrival order (ranking thousands of them by index would cost their count squared). Which
+    parked slot lands where cannot matter: every inactive slot holds the same values (the sink
+    clears what it retires, kernels/sources.py)."""
+    k = wp.tid()
+    i = arrivals_in[k]
+    c = keys_in[i]
+    if c == first.shape[0] - 1:
+        order_out[k] = i
+        return
+    start = first[c]
+    rank = int(0)
+    for m in range(start, first[c + 1]):
+        if arrivals_in[m] < i:
             rank += 1
     order_out[start + rank] = i
 

@@ -17,6 +17,7 @@ import numpy as np
 import warp as wp
 
 from .kernels import neighbours as k_neighbours
+from .kernels.phase import Phase
 
 CELLS_PER_PARTICLE_LIMIT = 32
 """The grid keeps at most this many cells per particle (plus a few thousand): a domain much
@@ -67,6 +68,9 @@ class NeighbourGrid:
         g.first = self.first
         g.order = self.order
         self.grid = g
+        self.parking = False
+        """Inactive slots are parked in a cell of their own (past the last) that no query visits:
+        builds take the phases, and the position kernel parks them (features.parking)."""
 
     @classmethod
     def around(cls, points: np.ndarray, cell_size: float, device: wp.DeviceLike = None) -> NeighbourGrid:
@@ -79,11 +83,19 @@ class NeighbourGrid:
         grid.build(wp.array(points, dtype=wp.vec3, device=grid.device))
         return grid
 
-    def build(self, positions: wp.array, count: int | None = None) -> None:
-        """Sort the first ``count`` (default all) of ``positions`` into their cells."""
+    def build(self, positions: wp.array, count: int | None = None, phase: wp.array | None = None) -> None:
+        """Sort the first ``count`` (default all) of ``positions`` into their cells; with
+        ``phase`` (and :attr:`parking`) the inactive slots go to the parking cell."""
         n = positions.shape[0] if count is None else int(count)
         self.begin()
-        if n:
+        if n and phase is not None and self.parking:
+            wp.launch(
+                k_neighbours.assign_cells_parked,
+                n,
+                [self.grid, positions, phase, int(Phase.INACTIVE), self.keys, self.ranks, self.cell_counts],
+                device=self.device,
+            )
+        elif n:
             wp.launch(
                 k_neighbours.assign_cells,
                 n,
@@ -113,7 +125,7 @@ class NeighbourGrid:
                 device=self.device,
             )
             wp.launch(
-                k_neighbours.order_within_cells,
+                k_neighbours.order_within_cells_parked if self.parking else k_neighbours.order_within_cells,
                 count,
                 [self.first, self.keys, self._arrivals, self.order],
                 device=self.device,

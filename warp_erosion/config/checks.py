@@ -24,10 +24,13 @@ from ..errors import InputError
 from ..mesh import BUILTIN_MESHES
 from .schema import (
     DomainConfig,
+    EmitterConfig,
     FluidBlock,
+    MotionConfig,
     OutputConfig,
     RenderConfig,
     SceneConfig,
+    SinkConfig,
     SolidConfig,
     Vec3,
 )
@@ -178,6 +181,68 @@ def _validate_domain(domain: DomainConfig, path: str) -> None:
     _check_box(domain.lower, domain.upper, path)
 
 
+def _needs(table, path: str, what: str, keys: tuple[str, ...]) -> None:
+    missing = [k for k in keys if getattr(table, k) is None]
+    if missing:
+        raise SceneError(f"{path}: {what} needs {' and '.join(f'`{k}`' for k in missing)}")
+
+
+def _nonzero(value: Vec3 | None, key: str, what: str) -> None:
+    if value is not None and not any(value):
+        raise SceneError(f"{key} = {list(value)}: expected {what}")
+
+
+def _validate_emitter(emitter: EmitterConfig, path: str) -> None:
+    if emitter.shape == "box":
+        _needs(emitter, path, "a box emitter", ("lower", "upper"))
+        _check_box(emitter.lower, emitter.upper, path)
+        if emitter.level is not None and not emitter.lower[1] < emitter.level:
+            raise SceneError(
+                f"{path}.level = {emitter.level!r}: expected a height above lower.y = {emitter.lower[1]!r}"
+            )
+    else:
+        _needs(
+            emitter,
+            path,
+            f"a {emitter.shape} emitter",
+            ("center", "size" if emitter.shape == "rectangle" else "radius"),
+        )
+        _nonzero(emitter.velocity, f"{path}.velocity", "a non-zero velocity (a face emits along it)")
+        if emitter.size is not None and not all(v > 0 for v in emitter.size):
+            raise SceneError(f"{path}.size = {list(emitter.size)}: expected two lengths > 0")
+    if emitter.end is not None and not emitter.end > emitter.start:
+        raise SceneError(f"{path}.end = {emitter.end!r}: expected a time after start = {emitter.start!r}")
+
+
+def _validate_sink(sink: SinkConfig, path: str) -> None:
+    if sink.shape == "box":
+        _needs(sink, path, "a box sink", ("lower", "upper"))
+        _check_box(sink.lower, sink.upper, path)
+    else:
+        _needs(sink, path, "a half_space sink", ("point", "normal"))
+        _nonzero(sink.normal, f"{path}.normal", "a non-zero normal")
+
+
+def _validate_motion(motion: MotionConfig, path: str) -> None:
+    if motion.type == "rotate":
+        _nonzero(motion.axis, f"{path}.axis", "a non-zero rotation axis")
+    if motion.type != "keyframes":
+        if motion.keyframes:
+            raise SceneError(f'{path}.keyframes: only used with type = "keyframes", not {motion.type!r}')
+        return
+    if not motion.keyframes:
+        raise SceneError(
+            f'{path}.keyframes: type = "keyframes" needs at least one [[{path[1:-1]}.keyframes]]'
+        )
+    times = [k.time for k in motion.keyframes]
+    for k in range(1, len(times)):
+        if not times[k] > times[k - 1]:
+            raise SceneError(
+                f"{path[:-1]}.keyframes][{k}].time = {times[k]!r}: expected a time after the previous "
+                f"keyframe's {times[k - 1]!r} (keyframes in increasing time)"
+            )
+
+
 USD_SUFFIXES = (".usdc", ".usda", ".usd")
 """What the USD cache writer writes (``.usd``: binary unless told otherwise)."""
 
@@ -307,6 +372,40 @@ def _check_speeds(config: SceneConfig) -> None:
             )
 
 
+def _check_sources(config: SceneConfig) -> None:
+    """Emitters start below ``[simulation].max_speed`` and inside the domain, and a face's rate
+    is at most its full flow (the lattice cannot carry more); the capacity holds a layer."""
+    from ..model.sources import emitter_sites  # the solver's own lattice of each emitter
+
+    top, lower, upper = config.simulation.max_speed, config.domain.lower, config.domain.upper
+    for k, e in enumerate(config.emitter):
+        where = f"[emitter][{k}]"
+        speed = math.sqrt(sum(v * v for v in e.velocity))
+        if speed > top:
+            raise SceneError(
+                f"{where}.velocity = {list(e.velocity)}: speed {speed:.4g} m/s exceeds [simulation].max_speed "
+                f"= {top:g} m/s, above which a run stops as a blow-up"
+            )
+        sites = emitter_sites(e, config.fluid.spacing)
+        if len(sites) == 0:
+            raise SceneError(
+                f"{where}: holds no lattice site of [fluid].spacing = {config.fluid.spacing!r}; make it larger"
+            )
+        outside = [a for a in range(3) if sites[:, a].min() < lower[a] or sites[:, a].max() > upper[a]]
+        if outside:
+            raise SceneError(
+                f"{where}: its lattice sites reach outside the domain on axis {'xyz'[outside[0]]} "
+                f"([domain] {list(lower)} to {list(upper)}); move or shrink it"
+            )
+        if e.shape != "box":
+            full = config.fluid.rest_density * config.fluid.spacing**2 * len(sites) * speed
+            if e.rate > full * (1 + 1e-6):
+                raise SceneError(
+                    f"{where}.rate = {e.rate!r}: more than the full flow {full:.4g} kg/s of its {len(sites)} "
+                    f"sites at {speed:.4g} m/s; emit faster or from a larger face"
+                )
+
+
 def _check_derived_float32(config: SceneConfig) -> None:
     """Quantities the kernels form from several keys must fit float32 too, each blamed on the key
     that makes it large. Scales, not bounds: c²/h is the pressure acceleration's order of
@@ -361,6 +460,7 @@ def _validate_scene(config: SceneConfig, path: str) -> None:
         raise SceneError("[fluid.block]: the scene has no fluid; add at least one [[fluid.block]]")
     _check_unique_names(config)
     _check_speeds(config)
+    _check_sources(config)
     _check_derived_float32(config)
     _check_render(config)
 
@@ -369,6 +469,9 @@ TABLE_CHECKS: dict[type, Callable[[Any, str], None]] = {
     FluidBlock: _validate_block,
     DomainConfig: _validate_domain,
     SolidConfig: _validate_solid,
+    EmitterConfig: _validate_emitter,
+    SinkConfig: _validate_sink,
+    MotionConfig: _validate_motion,
     OutputConfig: _validate_output,
     RenderConfig: _validate_render,
     SceneConfig: _validate_scene,

@@ -19,12 +19,16 @@ from ..mesh import TriangleMesh
 __all__ = [
     "MAX_IMAGE_SIDE",
     "DomainConfig",
+    "EmitterConfig",
     "FluidBlock",
     "FluidConfig",
+    "KeyframeConfig",
+    "MotionConfig",
     "OutputConfig",
     "RenderConfig",
     "SceneConfig",
     "SimulationConfig",
+    "SinkConfig",
     "SolidConfig",
     "Vec3",
     "param",
@@ -82,6 +86,15 @@ class SimulationConfig:
     )
     strict: bool = param(
         False, "Refuse (rather than warn about) a fixed time step above the stability bound."
+    )
+    capacity: int = param(
+        0,
+        "Particle slots the solver allocates, the scene's particles included; the slots beyond them "
+        "start inactive and `[[emitter]]`s fill them (sinks hand slots back). 0: the scene's particles "
+        "plus what the emitters can emit over `frames` (docs/rivers.md). Checked against the device's "
+        "memory when the scene loads; an emitter that finds no free slot warns and emits less.",
+        "",
+        ge=0,
     )
 
 
@@ -191,6 +204,97 @@ class FluidConfig:
 
 
 @dataclass
+class KeyframeConfig:
+    """``[[solid.motion.keyframes]]``: one pose of a moving solid (linear in translation, spherical
+    linear in rotation between keyframes; held before the first and after the last)."""
+
+    time: float = param(0.0, "Time of the pose.", "s", ge=0)
+    translation: Vec3 = param((0.0, 0.0, 0.0), "Displacement from the placed mesh.", "m")
+    rotation: Vec3 = param(
+        (0.0, 0.0, 0.0), "Euler XYZ rotation about the motion's `center`, from the placed mesh.", "degrees"
+    )
+
+
+@dataclass
+class MotionConfig:
+    """``[solid.motion]``: a prescribed rigid motion of a solid, applied on top of its placement."""
+
+    type: Literal["none", "translate", "rotate", "keyframes"] = param(
+        "none",
+        '"none": static; "translate": at `velocity`; "rotate": about `axis` through `center` at '
+        '`angular_velocity`; "keyframes": through `keyframes`. Anything but "none" launches the motion '
+        "kernel every step (and no CUDA graphs are captured).",
+    )
+    velocity: Vec3 = param((0.0, 0.0, 0.0), 'Translation velocity (type = "translate").', "m/s")
+    axis: Vec3 = param((0.0, 0.0, 1.0), 'Rotation axis (type = "rotate"; normalised).')
+    center: Vec3 | None = param(
+        None,
+        'Pivot of the rotation (types "rotate", "keyframes"; default: the mesh\'s bounding-box centre).',
+        "m",
+    )
+    angular_velocity: float = param(
+        0.0, 'Angular velocity about `axis`, right-handed (type = "rotate").', "rad/s"
+    )
+    keyframes: list[KeyframeConfig] = param(
+        doc='Poses in increasing time (type = "keyframes", at least one).', factory=list
+    )
+
+
+@dataclass
+class EmitterConfig:
+    """``[[emitter]]``: where fluid enters the domain, on the lattice of ``[fluid].spacing``."""
+
+    shape: Literal["rectangle", "disc", "box"] = param(
+        "rectangle",
+        '"rectangle" or "disc": a face emitting layers of particles along `velocity` (its normal); '
+        '"box": a region refilled up to `level`. Any emitter launches the emission kernels (and no '
+        "CUDA graphs are captured).",
+    )
+    center: Vec3 | None = param(None, 'Centre of the emitting face (shapes "rectangle", "disc").', "m")
+    size: tuple[float, float] | None = param(
+        None,
+        'Width and height of the rectangle (shape = "rectangle"): along u = normalize(Y × n) (X × n '
+        "where the normal n is along Y) and n × u.",
+        "m",
+    )
+    radius: float | None = param(None, 'Radius of the disc (shape = "disc").', "m", gt=0)
+    lower: Vec3 | None = param(None, 'Lower corner (shape = "box").', "m")
+    upper: Vec3 | None = param(None, 'Upper corner (shape = "box").', "m")
+    level: float | None = param(
+        None, 'Height (y) the box is refilled to (shape = "box"; default: its upper y).', "m"
+    )
+    velocity: Vec3 = param(
+        (0.0, 0.0, 0.0),
+        "Velocity of the emitted particles; a face emits along it (non-zero), a box may be at rest.",
+        "m/s",
+    )
+    rate: float = param(
+        0.0,
+        "Mass flow of a face [kg/s]: layers are emitted every max(spacing/|v|, layer mass/rate) "
+        "seconds. 0: the full flow ρ0 |v| × (lattice sites × spacing²).",
+        "kg/s",
+        ge=0,
+    )
+    start: float = param(0.0, "Time the emitter starts.", "s", ge=0)
+    end: float | None = param(None, "Time the emitter stops (default: never).", "s", gt=0)
+
+
+@dataclass
+class SinkConfig:
+    """``[[sink]]``: where fluid leaves: a fluid particle inside is retired to an inactive slot."""
+
+    shape: Literal["box", "half_space"] = param(
+        "box", '"box": between `lower` and `upper`; "half_space": beyond `point` along `normal`.'
+    )
+    lower: Vec3 | None = param(None, 'Lower corner (shape = "box").', "m")
+    upper: Vec3 | None = param(None, 'Upper corner (shape = "box").', "m")
+    point: Vec3 | None = param(None, 'A point on the plane (shape = "half_space").', "m")
+    normal: Vec3 | None = param(
+        None, 'Normal of the plane, pointing into the sink (shape = "half_space").', ""
+    )
+
+
+@dataclass
 class SolidConfig:
     """``[[solid]]``: an object sampled into solid particles, optionally erodible."""
 
@@ -232,6 +336,7 @@ class SolidConfig:
         0.0, "Increase of τ_c with depth below the mesh surface (harder inside).", "Pa/m", ge=0
     )
     seed: int = param(0, "Seed of the surface sampler.", "", ge=0)
+    motion: MotionConfig = param(doc="Prescribed motion (`[solid.motion]`).", factory=MotionConfig)
 
     @property
     def label(self) -> str:
@@ -334,5 +439,7 @@ class SceneConfig:
     domain: DomainConfig = param(doc="Domain box and walls.", factory=DomainConfig)
     fluid: FluidConfig = param(doc="Fluid material and initial blocks.", factory=FluidConfig)
     solid: list[SolidConfig] = param(doc="Solid objects (`[[solid]]` tables).", factory=list)
+    emitter: list[EmitterConfig] = param(doc="Fluid sources (`[[emitter]]` tables).", factory=list)
+    sink: list[SinkConfig] = param(doc="Fluid sinks (`[[sink]]` tables).", factory=list)
     output: OutputConfig = param(doc="Output files.", factory=OutputConfig)
     render: RenderConfig = param(doc="Rendered images.", factory=RenderConfig)

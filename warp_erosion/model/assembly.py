@@ -31,7 +31,8 @@ from ..kernels import solids as k_solids
 from ..mesh import MeshError, TriangleMesh
 from ..neighbours import NeighbourGrid, grid_shape
 from ..sampling import sample_surface, sample_volume
-from .state import FLUID, SOLID, ParticleSet
+from .sources import spare_slots
+from .state import FLUID, INACTIVE, SOLID, ParticleSet
 
 __all__ = [
     "MAX_PARTICLES",
@@ -248,6 +249,12 @@ def check_scene_size(config: SceneConfig, meshes: dict[str, PlacedMesh], device=
     the largest part."""
     counts = estimated_particle_counts(config, meshes)
     total = sum(c[3] for c in counts)
+    spare = spare_slots(config, int(min(total, 2**62)))
+    if spare:  # the inactive slots of the emitters, blamed on the capacity that sets them
+        counts.append(
+            ("[simulation].capacity", "[simulation].capacity", config.simulation.capacity, float(spare))
+        )
+        total += spare
     largest = sorted(counts, key=lambda c: -c[3])
     _, key, spacing, _ = largest[0]
     parts = ", ".join(f"{where} ~{count:.3g}" for where, _, _, count in largest[:3])
@@ -579,4 +586,21 @@ def assemble_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], devic
         )
     for obj in objects:  # fluid first, then solids
         obj.first += len(fluid)
-    return AssembledParticles(ParticleSet.concatenate([fluid, solids]), objects, fluid_mass)
+    return AssembledParticles(
+        ParticleSet.concatenate([fluid, solids, _spare_slots(config, len(fluid) + len(solids))]),
+        objects,
+        fluid_mass,
+    )
+
+
+def _spare_slots(config: SceneConfig, count: int) -> ParticleSet:
+    """The inactive slots after the scene's particles (``[simulation].capacity``), each as a
+    retired particle is left: at the origin, at rest, massless."""
+    cap = config.simulation.capacity
+    if cap and cap < count:
+        raise SceneError(
+            f"[simulation].capacity = {cap}: below the scene's {count} particles; expected 0 (automatic) "
+            f"or at least {count} plus the slots the emitters need"
+        )
+    n = spare_slots(config, count)
+    return ParticleSet(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, INACTIVE))

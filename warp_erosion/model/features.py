@@ -33,12 +33,24 @@ class Features:
     clamp_negative_pressure: bool
     adaptive: bool
     """``[simulation].time_step = "auto"``: dt chosen anew each frame."""
+    emitters: bool = False
+    """Some ``[[emitter]]``: the emission passes, and inactive slots kept out of the neighbour grid."""
+    sinks: bool = False
+    """Some ``[[sink]]``: the sink pass, and inactive slots kept out of the neighbour grid."""
+    moving: bool = False
+    """Some ``[[solid]]`` has a motion: the motion pass, solids' velocities in the force terms."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
     @property
     def has_walls(self) -> bool:
         return self.walls != "none"
+
+    @property
+    def parking(self) -> bool:
+        """Particles may turn inactive or active during a run (emitters, sinks): the neighbour
+        grid parks inactive slots in a cell of their own that no query visits."""
+        return self.emitters or self.sinks
 
     @classmethod
     def of(cls, scene) -> Features:
@@ -56,5 +68,8 @@ class Features:
             eos=fluid.eos,
             clamp_negative_pressure=fluid.clamp_negative_pressure,
             adaptive=cfg.simulation.time_step == "auto",
+            emitters=bool(cfg.emitter),
+            sinks=bool(cfg.sink),
+            moving=any(s.motion.type != "none" for s in cfg.solid),
             config=cfg,
         )

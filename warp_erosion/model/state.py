@@ -106,8 +106,9 @@ class ParticleState:
         for f in FIELDS:
             if f.init == "particles":
                 array = wp.array(getattr(particles, f.name), dtype=f.dtype, device=self.device)
-            elif f.init == "ids":
-                array = wp.array(np.arange(n, dtype=np.int64), dtype=f.dtype, device=self.device)
+            elif f.init == "ids":  # an inactive slot has none (-1) until an emitter fills it
+                ids = np.where(particles.phase == INACTIVE, -1, np.arange(n, dtype=np.int64))
+                array = wp.array(ids, dtype=f.dtype, device=self.device)
             elif f.init == "ones":
                 array = wp.array(np.ones(n, np.float32), dtype=f.dtype, device=self.device)
             else:

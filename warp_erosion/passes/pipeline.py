@@ -3,15 +3,19 @@
     setup        neighbour_grid, boundary_volume, gather, density_pressure, fluid_forces,
                  surface_tension, exposure
     frame start  reorder, neighbour_grid
-    step         xsph, integrate_positions (walls fused), neighbour_grid, gather,
-                 density_pressure, fluid_forces, surface_tension, integrate_velocities, erosion
+    step         sinks, emit, move_solids, xsph, integrate_positions (walls fused),
+                 neighbour_grid, gather, density_pressure, fluid_forces, surface_tension,
+                 integrate_velocities, erosion
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
-                 fluid_in_solids
+                 fluid_in_solids, emission_report
+
+(setup also runs move_solids first.)
     check        stability_check
 """
 
 from .erosion import DETACH, EROSION, EROSION_FLUSH, EXPOSURE
 from .frame import FLUID_IN_SOLIDS, REORDER, STABILITY_CHECK
+from .sources import EMISSION_REPORT, EMIT, MOVE_SOLIDS, SINKS
 from .sph import (
     BOUNDARY_VOLUME,
     DENSITY_PRESSURE,
@@ -27,6 +31,9 @@ from .sph import (
 
 PIPELINE = (
     REORDER,
+    SINKS,
+    EMIT,
+    MOVE_SOLIDS,
     XSPH,
     INTEGRATE_POSITIONS,
     WALLS,
@@ -42,5 +49,6 @@ PIPELINE = (
     EROSION,
     EXPOSURE,
     FLUID_IN_SOLIDS,
+    EMISSION_REPORT,
     STABILITY_CHECK,
 )

@@ -26,6 +26,7 @@ STAGE_NAMES = ("setup", "frame start", "step", "frame end", "check")
 CONDITIONS: dict[str, tuple[str, Callable[[object], bool]]] = {
     "erosion_due": ("when erosion is due", lambda ws: ws.erosion_dt > 0.0),
     "detached": ("in a frame where samples detached", lambda ws: ws.detached > 0),
+    "emitting": ("when an emitter is due", lambda ws: ws.sources is not None and ws.sources.due(ws.time)),
 }
 """Run-time conditions of a pass within a stage: (what --plan says, test on the workspace)."""
 

@@ -18,7 +18,7 @@ def _neighbour_grid(ws) -> None:
         if ws.stage == "step":  # the position kernel has assigned the cells
             ws.neighbours.sort(ws.particle_count)
         else:
-            ws.neighbours.build(ws.state.positions)
+            ws.neighbours.build(ws.state.positions, phase=ws.state.phase)
 
 
 def _xsph(ws) -> None:
@@ -28,7 +28,7 @@ def _xsph(ws) -> None:
 def _integrate_positions(ws) -> None:
     f, g = ws.features, ws.neighbours
     g.begin()
-    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls)
+    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls, f.parking)
     ws.launch(
         "integrate_positions",
         kernel,
@@ -61,7 +61,7 @@ def accelerations_out(ws):
 
 def _fluid_forces(ws) -> None:
     f = ws.features
-    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity)
+    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity, f.moving)
     out, integrate_dt = accelerations_out(ws)
     ws.launch(
         "fluid_forces",
@@ -110,7 +110,6 @@ def _density_reason(sim) -> str:
         + (", p clamped ≥ 0" if fl.clamp_negative_pressure else "")
         + (", with solid boundary mass" if sim.features.solids else "")
     )
-
 
 
 NEIGHBOUR_GRID = PassSpec(
@@ -172,12 +171,17 @@ GATHER = PassSpec(
 
 DENSITY_PRESSURE = PassSpec(
     "density_pressure",
-    ("setup", "step", ("frame end", "detached")), "compute_density_pressure", _always, _density_reason, _density_pressure)
+    ("setup", "step", ("frame end", "detached")),
+    "compute_density_pressure",
+    _always,
+    _density_reason,
+    _density_pressure,
+)
 
 
 FLUID_FORCES = PassSpec(
-    "fluid_forces",
-    ("setup", "step"), "compute_fluid_forces", _always, _forces_reason, _fluid_forces)
+    "fluid_forces", ("setup", "step"), "compute_fluid_forces", _always, _forces_reason, _fluid_forces
+)
 
 
 SURFACE_TENSION = PassSpec(
@@ -197,8 +201,14 @@ INTEGRATE_VELOCITIES = PassSpec(
     ("step",),
     "integrate_velocities",
     _always,
-    lambda sim: "Velocity Verlet: v' = v + (a + a') dt/2"
-    + (", in the force kernel (nothing adds to a' after it)" if verlet_in_force_kernel(sim.features) else ""),
+    lambda sim: (
+        "Velocity Verlet: v' = v + (a + a') dt/2"
+        + (
+            ", in the force kernel (nothing adds to a' after it)"
+            if verlet_in_force_kernel(sim.features)
+            else ""
+        )
+    ),
     _integrate_velocities,
     fused_into=lambda f: "compute_fluid_forces" if verlet_in_force_kernel(f) else None,
 )

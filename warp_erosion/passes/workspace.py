@@ -47,6 +47,7 @@ class Workspace:
         self.particle_count = n
         cfg = scene.config
         self.neighbours = NeighbourGrid(cfg.domain.lower, cfg.domain.upper, cell_size, n, device)
+        self.neighbours.parking = features.parking
         self.grid = self.neighbours.grid
         self.list_capacity = max(0, int(list_capacity))
         packed = Packed()
@@ -60,6 +61,10 @@ class Workspace:
         self.dt = 0.0
         self.erosion_dt = 0.0
         self.detached = 0
+        self.time = 0.0
+        """Simulated time at the start of the stage (a step's start) [s]."""
+        self.sources = None
+        """The emitters', sinks' and moving solids' host state (passes/sources.py), or None."""
         self.launch_counts: Counter[str] = Counter()
         self.pass_seconds: Counter[str] | None = None  # set while profiling
         self.scratch: dict[str, wp.array] = {}
@@ -70,9 +75,7 @@ class Workspace:
         with ``host``, for asynchronous read-back)."""
         if name not in self.scratch:
             if host:
-                self.scratch[name] = wp.zeros(
-                    shape, dtype=dtype, device="cpu", pinned=self.device.is_cuda
-                )
+                self.scratch[name] = wp.zeros(shape, dtype=dtype, device="cpu", pinned=self.device.is_cuda)
             else:
                 self.scratch[name] = wp.zeros(shape, dtype=dtype, device=self.device)
         return self.scratch[name]

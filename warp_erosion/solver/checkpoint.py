@@ -9,6 +9,7 @@ import numpy as np
 
 from ..config import SceneError
 from ..model import ParticleState
+from ..passes.sources import CHECKPOINT_KEYS
 
 ARRAYS = ParticleState.PERSISTENT
 SCALARS = (
@@ -37,6 +38,11 @@ def state_digest(sim) -> str:
         h.update(name.encode())
         h.update(np.ascontiguousarray(state[name]).tobytes())
     h.update(repr((sim.time, sim.step_count, sim.frame, sim.dt, sim.detached_count)).encode())
+    sources = sim.workspace.sources
+    if sources is not None:  # emitters, sinks, moving solids: their budget and schedule too
+        for name, values in sorted(sources.checkpoint().items()):
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(values).tobytes())
     return h.hexdigest()
 
 
@@ -46,6 +52,8 @@ def capture(sim) -> dict[str, np.ndarray]:
         data[name] = np.asarray(getattr(sim, name))
     data["warned_limits"] = np.asarray(sorted(sim.warned_limits), dtype=str)
     data["fingerprint"] = np.asarray(sim.config_fingerprint())
+    if sim.workspace.sources is not None:
+        data.update(sim.workspace.sources.checkpoint())
     return data
 
 
@@ -57,7 +65,9 @@ def apply(sim, data) -> None:
             "--resume: the checkpoint was written for a different scene "
             "configuration; run without --resume to start over"
         )
-    missing = [k for k in (*ARRAYS, *SCALARS, "warned_limits") if k not in data]
+    sources = sim.workspace.sources
+    extra = CHECKPOINT_KEYS if sources is not None else ()
+    missing = [k for k in (*ARRAYS, *SCALARS, "warned_limits", *extra) if k not in data]
     if missing:
         raise SceneError(f"--resume: the checkpoint lacks {', '.join(missing)}; run without --resume")
     for name in ARRAYS:
@@ -73,3 +83,5 @@ def apply(sim, data) -> None:
         kind = type(getattr(sim, name))
         setattr(sim, name, kind(np.asarray(data[name]).item()))
     sim.warned_limits = {str(v) for v in np.asarray(data["warned_limits"]).reshape(-1)}
+    if sources is not None:
+        sources.apply(data)

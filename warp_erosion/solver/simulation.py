@@ -20,7 +20,7 @@ import warp as wp
 
 from ..config import SceneError
 from ..device import resolve_device
-from ..model import FLUID, SOLID, ParticleState
+from ..model import FLUID, INACTIVE, SOLID, ParticleState
 from ..model.features import Features
 from ..model.model import build_model
 from ..passes import Pass, Workspace, default_list_capacity, plan, registry, stage_passes
@@ -51,6 +51,16 @@ class MassBudget:
     detached: int
     initial_solid: float = 0.0
     """The solid mass the scene started with [kg]."""
+    initial: float = 0.0
+    """All the mass the scene started with [kg]."""
+    emitted: float = 0.0
+    """Mass the emitters brought in [kg]; ``emitted_count`` particles."""
+    sunk: float = 0.0
+    """Mass the sinks took out [kg]; ``sunk_count`` particles."""
+    emitted_count: int = 0
+    sunk_count: int = 0
+    dropped_count: int = 0
+    """Lattice sites an emitter accepted but found no free slot for ([simulation].capacity)."""
 
     @property
     def total(self) -> float:
@@ -146,8 +156,10 @@ class Simulation:
         self._choose_time_step(initial=True)
         self.reorder = True
         """Gather the particle arrays into cell order at the start of every frame."""
-        self.use_graph = self.device.is_cuda and wp.is_mempool_enabled(self.device)
-        """Replay each frame's steps (and its reordering) as captured CUDA graphs (CUDA only)."""
+        host_driven = features.emitters or features.sinks or features.moving  # decided per step on the host
+        self.use_graph = self.device.is_cuda and wp.is_mempool_enabled(self.device) and not host_driven
+        """Replay each frame's steps (and its reordering) as captured CUDA graphs (CUDA only; not
+        with emitters, sinks or moving solids, whose launches the host decides each step)."""
         self._graphs: dict[tuple, tuple] = {}
         self._stage_passes: dict[tuple, tuple] = {}  # each stage's passes, read from the registry once
         self._erosion_pending = 0
@@ -193,6 +205,7 @@ class Simulation:
         """The launches of one Velocity Verlet step (paper §3); with ``erosion_dt`` > 0 it
         ends with the erosion law applied over that much time."""
         self.workspace.erosion_dt = erosion_dt
+        self.workspace.time = self.time
         self._run_stage("step", dt)
 
     def _captured(self, key: tuple, record: Callable[[], None]) -> None:
@@ -270,6 +283,7 @@ class Simulation:
         ws.erosion_dt = self._erosion_pending * self.dt if self.particle_count else 0.0
         self._erosion_pending = 0
         ws.detached = 0
+        ws.time = self.time
         if self.particle_count:
             self._run_stage("frame end")
         self.detached_count += ws.detached
@@ -470,7 +484,10 @@ class Simulation:
         m = h["mass"].astype(np.float64)
         fluid = h["phase"] == FLUID
         solid = h["phase"] == SOLID
+        sources = self.workspace.sources.budget() if self.workspace.sources is not None else {}
         return MassBudget(
+            **sources,
+            initial=float(p.mass[p.phase != INACTIVE].astype(np.float64).sum()),
             fluid=float(m[fluid].sum()),
             solid=float(m[solid].sum()),
             intact=float((m * np.clip(h["remaining"], 0.0, 1.0))[solid].sum()),
@@ -521,4 +538,3 @@ class Simulation:
             f"Simulation({self.scene.name!r}, {self.particle_count} particles, "
             f"device={self.device}, dt={self.dt:.3g} s, t={self.time:.4g} s)"
         )
-
