@@ -6,7 +6,8 @@ device and all deterministic:
 1. :func:`flag_inactive` and an exclusive scan give each inactive slot its rank among them;
    :func:`list_free` lists the free slots in index order.
 2. :func:`test_sites`: a lattice site x_s is accepted when no active particle lies within
-   ``radius`` (half the fluid spacing) of it: ``min_j |x_s - x_j| ≥ s/2`` over fluid and solid
+   ``radius`` (the emitter's clearance, at least half the fluid spacing) of it:
+   ``min_j |x_s - x_j| ≥ radius ≥ s/2`` over fluid and solid
    particles (a neighbour-grid query; inactive slots are parked out of the grid or skipped).
 3. an exclusive scan of the acceptances numbers the accepted sites e = 0, 1, ...;
    :func:`place_sites` puts accepted site e into free slot e (while there is one) as a fluid

@@ -375,7 +375,8 @@ def _check_speeds(config: SceneConfig) -> None:
 def _check_sources(config: SceneConfig) -> None:
     """Emitters start below ``[simulation].max_speed`` and inside the domain, and a face's rate
     is at most its full flow (the lattice cannot carry more); the capacity holds a layer."""
-    from ..model.sources import emitter_sites  # the solver's own lattice of each emitter
+    from ..model.assembly import MAX_PARTICLES, fluid_particle_mass
+    from ..model.sources import emitter_site_estimate, emitter_sites  # the solver's own lattice
 
     top, lower, upper = config.simulation.max_speed, config.domain.lower, config.domain.upper
     for k, e in enumerate(config.emitter):
@@ -385,6 +386,12 @@ def _check_sources(config: SceneConfig) -> None:
             raise SceneError(
                 f"{where}.velocity = {list(e.velocity)}: speed {speed:.4g} m/s exceeds [simulation].max_speed "
                 f"= {top:g} m/s, above which a run stops as a blow-up"
+            )
+        estimate = emitter_site_estimate(e, config.fluid.spacing)
+        if not estimate <= MAX_PARTICLES:  # also NaN
+            raise SceneError(
+                f"{where}: ~{estimate:.3g} lattice sites of [fluid].spacing = {config.fluid.spacing!r}, more "
+                f"than the {MAX_PARTICLES:.3g} particles a scene may hold; make it smaller"
             )
         sites = emitter_sites(e, config.fluid.spacing)
         if len(sites) == 0:
@@ -398,7 +405,7 @@ def _check_sources(config: SceneConfig) -> None:
                 f"([domain] {list(lower)} to {list(upper)}); move or shrink it"
             )
         if e.shape != "box":
-            full = config.fluid.rest_density * config.fluid.spacing**2 * len(sites) * speed
+            full = fluid_particle_mass(config.fluid) * len(sites) * speed / config.fluid.spacing
             if e.rate > full * (1 + 1e-6):
                 raise SceneError(
                     f"{where}.rate = {e.rate!r}: more than the full flow {full:.4g} kg/s of its {len(sites)} "

@@ -275,6 +275,15 @@ class EmitterConfig:
         "kg/s",
         ge=0,
     )
+    clearance: float = param(
+        0.9,
+        "A site is skipped while a particle (fluid or solid) lies closer than this many fluid spacings: "
+        "0.5 is the least allowed; below ~0.9 a site squeezed between particles compresses the fluid "
+        "hard (the Tait pressure of ρ ≈ 1.3 ρ0 at c = 20 m/s throws particles at tens of m/s).",
+        "spacings",
+        ge=0.5,
+        le=4.0,
+    )
     start: float = param(0.0, "Time the emitter starts.", "s", ge=0)
     end: float | None = param(None, "Time the emitter stops (default: never).", "s", gt=0)
 

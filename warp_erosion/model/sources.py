@@ -3,8 +3,9 @@
 * :func:`emitter_sites`: the lattice sites of an ``[[emitter]]`` (world coordinates, spacing
   ``s`` apart): a rectangle or disc face perpendicular to its velocity, or a box below its level.
 * :class:`EmitterSchedule`: when a face emits its layers. A face moving fluid at speed
-  ``|v|`` through its ``S`` sites carries the full flow ``ρ0 |v| S s²``; layers are emitted every
-  ``Δt = max(s/|v|, S m / rate)`` from ``start`` on (``m = ρ0 s³``), layer ``k`` due at
+  ``|v|`` through its ``S`` sites carries the full flow ``m S |v| / s`` (≈ ρ0 |v| S s²); layers
+  are emitted every ``Δt = max(s/|v|, S m / rate)`` from ``start`` on (``m`` the fluid particle's
+  mass, ≈ ρ0 s³), layer ``k`` due at
   ``start + k Δt`` and placed ``v (t - t_k)`` downstream of the face, so that layers emitted at
   full flow lie exactly one spacing apart, whatever the time step.
 * :func:`rigid_transform`: a prescribed motion at time t as ``x(t) = R(t) x0 + b(t)`` with the
@@ -24,6 +25,7 @@ __all__ = [
     "EmitterSchedule",
     "RigidPose",
     "emitter_frame",
+    "emitter_site_estimate",
     "emitter_sites",
     "euler_matrix",
     "rigid_transform",
@@ -46,6 +48,23 @@ def _centred(length: float, s: float) -> np.ndarray:
     """Offsets of ``floor(length/s)`` sites (at least one) spaced ``s``, centred on 0."""
     count = max(1, int(math.floor(length / s + 1e-6)))
     return (np.arange(count) - 0.5 * (count - 1)) * s
+
+
+def emitter_site_estimate(emitter, spacing: float) -> float:
+    """About how many sites :func:`emitter_sites` makes (before making them: a face or box
+    whose lattice would not fit in memory is refused first)."""
+    s = float(spacing)
+    if emitter.shape == "box":
+        top = emitter.upper[1] if emitter.level is None else min(emitter.upper[1], emitter.level)
+        extent = [
+            emitter.upper[0] - emitter.lower[0],
+            top - emitter.lower[1],
+            emitter.upper[2] - emitter.lower[2],
+        ]
+        return math.prod(max(e / s, 0.0) + 1.0 for e in extent)
+    if emitter.shape == "rectangle":
+        return (emitter.size[0] / s + 1.0) * (emitter.size[1] / s + 1.0)
+    return (2.0 * emitter.radius / s + 1.0) ** 2
 
 
 def emitter_sites(emitter, spacing: float) -> np.ndarray:
@@ -87,7 +106,9 @@ class EmitterSchedule:
     sites: int
 
     @classmethod
-    def of(cls, emitter, spacing: float, rest_density: float) -> EmitterSchedule:
+    def of(cls, emitter, spacing: float, particle_mass: float) -> EmitterSchedule:
+        """The schedule of ``emitter`` on the lattice of ``spacing``, each particle of
+        ``particle_mass`` [kg] (the fluid's, ~ρ0 s³: model.assembly.fluid_particle_mass)."""
         sites = len(emitter_sites(emitter, spacing))
         v = np.asarray(emitter.velocity, np.float64)
         end = math.inf if emitter.end is None else float(emitter.end)
@@ -95,7 +116,7 @@ class EmitterSchedule:
         if emitter.shape != "box":
             interval = spacing / float(np.linalg.norm(v))
             if emitter.rate > 0.0:
-                interval = max(interval, sites * rest_density * spacing**3 / emitter.rate)
+                interval = max(interval, sites * particle_mass / emitter.rate)
         return cls(float(emitter.start), end, interval, v, sites)
 
     def layers_due(self, time: float) -> int:
@@ -127,11 +148,14 @@ def spare_slots(config, scene_particles: int) -> int:
         return max(0, cap - scene_particles)
     if not config.emitter:
         return 0
+    from .assembly import fluid_particle_mass
+
     duration = config.simulation.frames / config.simulation.fps
     total = 0.0
     fluid = config.fluid
+    mass = fluid_particle_mass(fluid)
     for e in config.emitter:
-        sched = EmitterSchedule.of(e, fluid.spacing, fluid.rest_density)
+        sched = EmitterSchedule.of(e, fluid.spacing, mass)
         total += sched.particles_by(duration, 0.0)
     return int(math.ceil(total))
 

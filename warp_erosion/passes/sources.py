@@ -43,11 +43,12 @@ class Sources:
         self.masses = wp.zeros(k_sources.BUDGET_ENTRIES, dtype=wp.float64, device=device)
         self.reported = 0
         """Dropped sites already warned about."""
-        self.schedules = [EmitterSchedule.of(e, fluid.spacing, fluid.rest_density) for e in cfg.emitter]
+        self.schedules = [EmitterSchedule.of(e, fluid.spacing, self.mass) for e in cfg.emitter]
         self.sites = [
             wp.array(emitter_sites(e, fluid.spacing).astype(np.float32), dtype=wp.vec3, device=device)
             for e in cfg.emitter
         ]
+        self.clearance = [e.clearance for e in cfg.emitter]
         self.layers = np.zeros(len(cfg.emitter), np.int64)
         """Layers each face has emitted (a box: refills)."""
         if cfg.emitter:
@@ -150,7 +151,7 @@ class Sources:
         wp.launch(
             k_sources.test_sites,
             count,
-            [ws.grid, state.struct, sites, shift, float(0.5 * self.spacing), accept],
+            [ws.grid, state.struct, sites, shift, float(self.clearance[k] * self.spacing), accept],
             device=device,
         )
         wp.utils.array_scan(accept, rank, inclusive=False)
