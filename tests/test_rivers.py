@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from collections import Counter
 
 import numpy as np
@@ -34,7 +35,7 @@ from warp_erosion.solver import Simulation
 
 S = 0.02
 RIVER = {
-    "simulation": {"fps": 50, "time_step": 1.0e-3, "capacity": 2600},
+    "simulation": {"fps": 50, "time_step": 6.5e-4, "capacity": 2600},
     "domain": {"lower": [0, 0, 0], "upper": [0.4, 0.2, 0.12], "walls": "box", "restitution": 0.0},
     "fluid": {
         "spacing": S,
@@ -488,3 +489,165 @@ def test_resume_in_the_middle_of_emission_equals_an_uninterrupted_run():
     second.run(frames=2)
     assert second.state_digest() == whole.state_digest()
     assert second.mass_budget() == whole.mass_budget()
+
+
+def test_the_usd_cache_writes_a_moving_solids_transform_per_frame(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    from warp_erosion.output.usd_frames import UsdFrameWriter
+
+    data = _with()
+    data["solid"][0]["motion"] = {"type": "rotate", "axis": [0, 1, 0], "angular_velocity": 2.0}
+    sim = _sim(data)
+    writer = UsdFrameWriter(tmp_path / "c.usdc", sim, layout="single")
+    sim.run(frames=2, writers=[writer])
+    stage = Usd.Stage.Open(str(tmp_path / "c.usdc"))
+    mesh = UsdGeom.Xformable(stage.GetPrimAtPath("/World/rock_mesh"))
+    for frame in range(3):
+        m = np.array(mesh.ComputeLocalToWorldTransform(frame)).T
+        np.testing.assert_allclose(m, sim.workspace.sources.pose(0, frame / 50).matrix(), atol=1e-12)
+    assert not np.allclose(np.array(mesh.ComputeLocalToWorldTransform(2)), np.eye(4))
+    fluid = stage.GetPrimAtPath("/World/fluid").GetAttribute("ids").Get(2)
+    assert len(fluid) == sim.state.count(FLUID) and -1 not in list(fluid)  # no inactive slot written
+
+
+_E = {"shape": "rectangle", "center": [0.5, 0.5, 0.5], "size": [0.1, 0.1], "velocity": [1.0, 0, 0]}
+_M = {"mesh": "sphere", "scale": 0.05, "translation": [0.5, 0.5, 0.5]}
+HOSTILE = {
+    "emitter without size": (
+        {"emitter": [{"center": [0.5, 0.5, 0.5]}]},
+        r"\[emitter\]\[0\]: a rectangle emitter needs `size`",
+    ),
+    "emitter at rest": (
+        {"emitter": [_E | {"velocity": [0, 0, 0]}]},
+        r"\[emitter\]\[0\]\.velocity = \[0\.0, 0\.0, 0\.0\]: expected a non-zero",
+    ),
+    "emitter size negative": (
+        {"emitter": [_E | {"size": [0.1, -1]}]},
+        r"\[emitter\]\[0\]\.size = \[0\.1, -1\.0\]: expected two lengths",
+    ),
+    "emitter of 1e60 sites": (
+        {"emitter": [_E | {"size": [1e30, 1e30]}]},
+        r"\[emitter\]\[0\]: ~.* lattice sites",
+    ),
+    "emitter outside": (
+        {"emitter": [_E | {"center": [2.0, 0.5, 0.5]}]},
+        r"\[emitter\]\[0\]: its lattice sites reach outside",
+    ),
+    "emitter too fast": (
+        {"emitter": [_E | {"velocity": [1e3, 0, 0]}]},
+        r"\[emitter\]\[0\]\.velocity = .*exceeds \[simulation\]\.max_speed",
+    ),
+    "emitter rate above the flow": (
+        {"emitter": [_E | {"rate": 1e9}]},
+        r"\[emitter\]\[0\]\.rate = 1000000000\.0: more than the full flow",
+    ),
+    "emitter negative rate": (
+        {"emitter": [_E | {"rate": -1}]},
+        r"\[emitter\]\[0\]\.rate = -1\.0: expected a value ≥ 0",
+    ),
+    "emitter ends first": (
+        {"emitter": [_E | {"start": 2, "end": 1}]},
+        r"\[emitter\]\[0\]\.end = 1\.0: expected a time after",
+    ),
+    "emitter clearance": (
+        {"emitter": [_E | {"clearance": 0.1}]},
+        r"\[emitter\]\[0\]\.clearance = 0\.1: expected a value ≥ 0\.5",
+    ),
+    "emitter shape": ({"emitter": [{"shape": "cube"}]}, r'\[emitter\]\[0\]\.shape = "cube": expected one of'),
+    "box emitter level": (
+        {"emitter": [{"shape": "box", "lower": [0.5, 0.5, 0.5], "upper": [0.6, 0.6, 0.6], "level": 0.1}]},
+        r"\[emitter\]\[0\]\.level = 0\.1: expected a height above",
+    ),
+    "emitter typo": (
+        {"emitter": [_E | {"velocty": [1, 0, 0]}]},
+        r'\[emitter\]\[0\]\.velocty: unknown key \(did you mean "velocity"\?\)',
+    ),
+    "sink without normal": (
+        {"sink": [{"shape": "half_space", "point": [0, 0, 0]}]},
+        r"\[sink\]\[0\]: a half_space sink needs `normal`",
+    ),
+    "sink zero normal": (
+        {"sink": [{"shape": "half_space", "point": [0, 0, 0], "normal": [0, 0, 0]}]},
+        r"\[sink\]\[0\]\.normal = .*non-zero",
+    ),
+    "sink inside out": (
+        {"sink": [{"lower": [0.5, 0.5, 0.5], "upper": [0.4, 0.6, 0.6]}]},
+        r"\[sink\]\[0\]\.upper = .*must exceed lower",
+    ),
+    "sink NaN": (
+        {"sink": [{"lower": [0, 0, float("nan")], "upper": [1, 1, 1]}]},
+        r"\[sink\]\[0\]\.lower = \[0, 0, nan\]: expected a list of 3 numbers",
+    ),
+    "capacity negative": (
+        {"simulation": {"capacity": -1}},
+        r"\[simulation\]\.capacity = -1: expected a value ≥ 0",
+    ),
+    "capacity 1e12": (
+        {"simulation": {"capacity": 10**12}, "emitter": [_E]},
+        r"\[simulation\]\.capacity = 1000000000000: the scene would hold",
+    ),
+    "capacity below the scene": (
+        {"simulation": {"capacity": 3}, "emitter": [_E]},
+        r"\[simulation\]\.capacity = 3: below the scene's",
+    ),
+    "motion type": (
+        {"solid": [_M | {"motion": {"type": "spin"}}]},
+        r'\[solid\]\[0\.motion\]\.type = "spin": expected one of',
+    ),
+    "motion axis zero": (
+        {"solid": [_M | {"motion": {"type": "rotate", "axis": [0, 0, 0]}}]},
+        r"\[solid\]\[0\.motion\]\.axis = .*non-zero",
+    ),
+    "motion w not a number": (
+        {"solid": [_M | {"motion": {"type": "rotate", "angular_velocity": "x"}}]},
+        r"\[solid\]\[0\.motion\]\.angular_velocity = \"x\"",
+    ),
+    "keyframes missing": (
+        {"solid": [_M | {"motion": {"type": "keyframes"}}]},
+        r"\[solid\]\[0\.motion\]\.keyframes: type = \"keyframes\" needs",
+    ),
+    "keyframes out of order": (
+        {"solid": [_M | {"motion": {"type": "keyframes", "keyframes": [{"time": 1}, {"time": 0.5}]}}]},
+        r"\[solid\]\[0\.motion\.keyframes\]\[1\]\.time = 0\.5: expected a time after",
+    ),
+    "keyframes for a rotation": (
+        {"solid": [_M | {"motion": {"type": "rotate", "keyframes": [{"time": 1}]}}]},
+        r"\[solid\]\[0\.motion\]\.keyframes: only used with",
+    ),
+    "keyframe rotation huge": (
+        {"solid": [_M | {"motion": {"type": "keyframes", "keyframes": [{"rotation": [1e39, 0, 0]}]}}]},
+        r"\[solid\]\[0\.motion\.keyframes\]\[0\]\.rotation = .*float32",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(HOSTILE))
+def test_a_hostile_river_key_is_one_line_naming_it(case):
+    from warp_erosion.errors import InputError
+
+    tables, pattern = HOSTILE[case]
+    data = {"fluid": {"block": [{"lower": [0, 0, 0], "upper": [0.1, 0.1, 0.1]}]}, **copy.deepcopy(tables)}
+    with pytest.raises(InputError) as info:
+        Scene(load_scene_config(data), device="cpu")
+    message = str(info.value)
+    assert "\n" not in message and re.match(pattern, message), message
+
+
+def test_the_cli_refuses_a_hostile_emitter_with_exit_2(tmp_path):
+    import subprocess
+    import sys
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(
+        '[[fluid.block]]\nlower = [0, 0, 0]\nupper = [0.1, 0.1, 0.1]\n[[emitter]]\nshape = "disc"\ncenter = [0.5, 0.5, 0.5]\n'
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "warp_erosion.run", str(scene), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert lines[-1].startswith("error:") and "[emitter][0]: a disc emitter needs `radius`" in lines[-1]

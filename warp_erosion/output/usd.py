@@ -112,6 +112,7 @@ from .usd_schema import (
     set_stage_metadata,
     suggest,
 )
+from .usd_xform import declare_in_manifest, prepare_transforms, write_transforms
 
 __all__ = ["LAYOUTS", "UsdCacheWriter"]
 
@@ -224,6 +225,7 @@ class UsdCacheWriter:
         self._flattened = False
         self._fields_per_group: dict[str, set[str]] = {}
         self._mesh_names: set[str] = set()
+        self._moving: set[str] = set()  # meshes with time-sampled transforms
         self._static_layer: Sdf.Layer | None = None
         self._manifest = Sdf.Layer.CreateAnonymous("manifest.usda")
 
@@ -325,7 +327,9 @@ class UsdCacheWriter:
             self._root.subLayerPaths.append(relative)
         self._save_root()
 
-    def write_frame(self, frame: int, groups: Mapping[str, Mapping[str, Any]]) -> None:
+    def write_frame(
+        self, frame: int, groups: Mapping[str, Mapping[str, Any]], transforms: Mapping[str, Any] | None = None
+    ) -> None:
         """Write one frame and make it part of the stage on disk before returning.
 
         Args:
@@ -335,6 +339,8 @@ class UsdCacheWriter:
                 N > 0), and optional ``normals`` (N, 3), ``density`` (N,) [kg/m^3], ``pressure`` (N,) [Pa],
                 ``phase``, ``object_id``, ``origin_object`` (N,) int, ``remaining`` (N,), ``colors``
                 (N, 3). A group written before and missing here, or with N = 0, is written as empty arrays.
+            transforms: mesh name (``add_mesh``) -> 4×4 column-vector transform [m] at this frame, a
+                time sample of the mesh's ``xformOp:transform`` (a moving solid; usd_xform.py).
 
         Raises:
             ValueError: wrong frame number, unknown field, bad shape, or NaN/Inf anywhere; nothing of
@@ -353,6 +359,7 @@ class UsdCacheWriter:
                 if name in self._mesh_names:
                     raise ValueError(f"group name {name!r} is already used by a mesh")
         # Validate and convert everything before touching the disk.
+        poses = prepare_transforms(transforms or {}, self._mesh_names, self._length_scale, frame)
         prepared = {name: self._prepare(name, fields) for name, fields in groups.items()}
         for name in self._fields_per_group:
             if name not in prepared:
@@ -372,7 +379,13 @@ class UsdCacheWriter:
                 for field in fields_per_group[name] - set(values):
                     values[field] = FIELDS[field].vt_array(0)
 
-        _atomic_export(self._build_frame_layer(frame, prepared), self._frame_path(frame), self.file_format)
+        layer = self._build_frame_layer(frame, prepared)
+        write_transforms(layer.GetPrimAtPath(f"/{ROOT_PRIM}"), frame, poses)
+        _atomic_export(layer, self._frame_path(frame), self.file_format)
+        if set(poses) - self._moving:
+            self._moving |= set(poses)
+            declare_in_manifest(child_prim(self._manifest.pseudoRoot, ROOT_PRIM, Sdf.SpecifierOver), poses)
+            new_declarations = True
         if new_declarations:
             self._fields_per_group.update(fields_per_group)
             self._declare_groups()

@@ -6,7 +6,7 @@ What the stage holds, for a scene with solids ``bunny`` and ``rock``::
     /World/bunny       Points: the bunny's solid samples, primvars remaining, object_id, phase
     /World/rock        Points: the rock's
     /World/bunny_mesh  Mesh: the bunny's source mesh, for context (not time-sampled)
-    /World/rock_mesh   Mesh
+    /World/rock_mesh   Mesh (a moving solid's: with its pose per frame, xformOp:transform)
 
 Each solid is its own prim, named after its ``[[solid]].name`` (made a valid USD name), so a DCC
 tool can shade, hide or simulate each object on its own; ``remaining`` (1 intact … 0 used up) shades
@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from ..model import FLUID, SOLID, Phase
 from .base import check_finite
@@ -68,8 +70,15 @@ class UsdFrameWriter:
             self._cache = UsdCacheWriter(self.path, start_frame=0, resume_after=sim.frame, **options)
         else:
             self._cache = UsdCacheWriter(self.path, start_frame=sim.frame, **options)
-        for name, obj in zip(self.object_prims, sim.scene.solids, strict=True):
-            self._cache.add_mesh(name + MESH_SUFFIX, obj.mesh.vertices, obj.mesh.faces)
+        sources = sim.workspace.sources
+        self._moving = [(k, name + MESH_SUFFIX) for k, name in enumerate(self.object_prims)]
+        self._moving = [
+            (k, mesh) for k, mesh in self._moving if sources is not None and k in dict(sources.motions)
+        ]
+        moving = dict(self._moving)
+        for k, (name, obj) in enumerate(zip(self.object_prims, sim.scene.solids, strict=True)):
+            transform = np.eye(4) if k in moving else None  # a moving solid's pose: per frame
+            self._cache.add_mesh(name + MESH_SUFFIX, obj.mesh.vertices, obj.mesh.faces, transform=transform)
 
     @property
     def files(self) -> list[Path]:
@@ -101,7 +110,9 @@ class UsdFrameWriter:
         for k, name in enumerate(self.object_prims):
             mine = solid & (object_id == k)
             groups[name] = {key: data[key][mine] for key in _SOLID_FIELDS}
-        self._cache.write_frame(sim.frame, groups)
+        sources = sim.workspace.sources
+        poses = {mesh: sources.pose(k, sim.time).matrix() for k, mesh in self._moving}
+        self._cache.write_frame(sim.frame, groups, transforms=poses)
         return self.path
 
     def close(self) -> None:
