@@ -184,8 +184,11 @@ def force_terms(
     with_artificial_viscosity: bool,
     with_correction: bool = False,
     with_no_slip: bool = False,
+    with_moving: bool = False,
 ):
-    """The pair term of the force loop (and those of the wall images it inlines)."""
+    """The pair term of the force loop (and those of the wall images it inlines). With
+    ``with_moving`` a solid sample's friction and artificial viscosity act on the velocity
+    relative to the sample's own, v_i - v_b (moving solids, passes/sources.py)."""
 
     @wp.func
     def pressure_gradient(r: wp.vec3, q: ForceQuery) -> wp.vec3:
@@ -252,6 +255,23 @@ def force_terms(
         )
 
     @wp.func
+    def moving_solid_term(psi_v: wp.vec4, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
+        v_rel = q.v - wp.vec3(psi_v[1], psi_v[2], psi_v[3])
+        return a + solid_acceleration(
+            q.x - image,
+            q.h,
+            psi_v[0],
+            q.p_term,
+            v_rel,
+            q.rho,
+            q.rest_density,
+            q.boundary_viscosity,
+            q.artificial_viscosity,
+            q.sound_speed,
+            wp.static(with_artificial_viscosity),
+        )
+
+    @wp.func
     def term(packed: Packed, q: ForceQuery, j: int, a: wp.vec3) -> wp.vec3:
         n4 = packed.points[j]
         x_j = wp.vec3(n4[0], n4[1], n4[2])
@@ -290,9 +310,15 @@ def force_terms(
                 )
         if wp.static(with_solids):
             if phase_j == SOLID:  # the sample (m = 0) and its wall images
-                out = wp.static(wall_image_loop(solid_term))(
-                    x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, m_j, q, out
-                )
+                if wp.static(with_moving):
+                    psi_v = wp.vec4(m_j, mj4[0], mj4[1], mj4[2])
+                    out = wp.static(wall_image_loop(moving_solid_term))(
+                        x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, psi_v, q, out
+                    )
+                else:
+                    out = wp.static(wall_image_loop(solid_term))(
+                        x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, m_j, q, out
+                    )
         return out
 
     return term
@@ -306,6 +332,7 @@ def fluid_forces_kernel(
     with_artificial_viscosity: bool = False,
     with_correction: bool = False,
     no_slip: str = "none",
+    with_moving: bool = False,
     split_walls: bool = False,
 ):
     """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
@@ -321,13 +348,10 @@ def fluid_forces_kernel(
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
     with_no_slip = with_walls and with_viscosity and no_slip != "none"
-    loop = listed_loop(
-        force_terms(
-            with_viscosity, with_solids, with_walls, with_artificial_viscosity, with_correction, with_no_slip
-        )
-    )
+    terms = (with_viscosity, with_solids, with_walls, with_artificial_viscosity, with_correction, with_no_slip)
+    loop = listed_loop(force_terms(*terms, with_moving))
     interior_loop = listed_loop(
-        force_terms(with_viscosity, with_solids, False, with_artificial_viscosity, with_correction, False)
+        force_terms(with_viscosity, with_solids, False, with_artificial_viscosity, with_correction, False, with_moving)
     )
     split = with_walls and split_walls
 

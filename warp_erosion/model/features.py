@@ -41,12 +41,24 @@ class Features:
     """``[fluid].gradient_correction = "bonet_lok"``: the renormalisation pass and L_i ∇W."""
     no_slip: str = "none"
     """``[domain].no_slip`` where there are walls and a viscosity, else "none"."""
+    emitters: bool = False
+    """Some ``[[emitter]]``: the emission passes, and inactive slots kept out of the neighbour grid."""
+    sinks: bool = False
+    """Some ``[[sink]]``: the sink pass, and inactive slots kept out of the neighbour grid."""
+    moving: bool = False
+    """Some ``[[solid]]`` has a motion: the motion pass, solids' velocities in the force terms."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
     @property
     def has_walls(self) -> bool:
         return self.walls != "none"
+
+    @property
+    def parking(self) -> bool:
+        """Particles may turn inactive or active during a run (emitters, sinks): the neighbour
+        grid parks inactive slots in a cell of their own that no query visits."""
+        return self.emitters or self.sinks
 
     @classmethod
     def of(cls, scene) -> Features:
@@ -73,5 +85,8 @@ class Features:
             ),
             gradient_correction=fluid.gradient_correction == "bonet_lok",
             no_slip=cfg.domain.no_slip if cfg.domain.walls != "none" else "none",
+            emitters=bool(cfg.emitter),
+            sinks=bool(cfg.sink),
+            moving=any(s.motion.type != "none" for s in cfg.solid),
             config=cfg,
         )

@@ -21,7 +21,7 @@ def _neighbour_grid(ws) -> None:
         if ws.stage == "step":  # the position kernel has assigned the cells
             ws.neighbours.sort(ws.particle_count)
         else:
-            ws.neighbours.build(ws.state.positions)
+            ws.neighbours.build(ws.state.positions, phase=ws.state.phase)
 
 
 def _xsph(ws) -> None:
@@ -31,7 +31,7 @@ def _xsph(ws) -> None:
 def _integrate_positions(ws) -> None:
     f, g = ws.features, ws.neighbours
     g.begin()
-    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls)
+    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls, f.parking)
     ws.launch(
         "integrate_positions",
         kernel,
@@ -77,6 +77,7 @@ def _fluid_forces(ws) -> None:
         f.artificial_viscosity,
         f.gradient_correction,
         f.no_slip,
+        f.moving,
         _split_walls(ws),
     )
     out, integrate_dt = accelerations_out(ws)
@@ -146,7 +147,6 @@ def _density_reason(sim) -> str:
     )
 
 
-
 NEIGHBOUR_GRID = PassSpec(
     "neighbour_grid",
     ("setup", "frame start", "step"),
@@ -206,12 +206,17 @@ GATHER = PassSpec(
 
 DENSITY_PRESSURE = PassSpec(
     "density_pressure",
-    ("setup", "step", ("frame end", "detached")), "compute_density_pressure", _always, _density_reason, _density_pressure)
+    ("setup", "step", ("frame end", "detached")),
+    "compute_density_pressure",
+    _always,
+    _density_reason,
+    _density_pressure,
+)
 
 
 FLUID_FORCES = PassSpec(
-    "fluid_forces",
-    ("setup", "step"), "compute_fluid_forces", _always, _forces_reason, _fluid_forces)
+    "fluid_forces", ("setup", "step"), "compute_fluid_forces", _always, _forces_reason, _fluid_forces
+)
 
 
 SURFACE_TENSION = PassSpec(
@@ -231,8 +236,14 @@ INTEGRATE_VELOCITIES = PassSpec(
     ("step",),
     "integrate_velocities",
     _always,
-    lambda sim: "Velocity Verlet: v' = v + (a + a') dt/2"
-    + (", in the force kernel (nothing adds to a' after it)" if verlet_in_force_kernel(sim.features) else ""),
+    lambda sim: (
+        "Velocity Verlet: v' = v + (a + a') dt/2"
+        + (
+            ", in the force kernel (nothing adds to a' after it)"
+            if verlet_in_force_kernel(sim.features)
+            else ""
+        )
+    ),
     _integrate_velocities,
     fused_into=lambda f: "compute_fluid_forces" if verlet_in_force_kernel(f) else None,
 )
