@@ -189,7 +189,9 @@ def point_field(
     """φ at arbitrary points (tests, diagnostics)."""
     t = wp.tid()
     x = points_in[t]
-    field_out[t] = wp.static(grid_loop(colour_term))(grid, x, data.radius, data, ball(x, data.radius), float(0.0))
+    field_out[t] = wp.static(grid_loop(colour_term))(
+        grid, x, data.radius, data, ball(x, data.radius), float(0.0)
+    )
 
 
 @wp.kernel

@@ -203,6 +203,18 @@ def _validate_output(output: OutputConfig, path: str) -> None:
             f"[output].usd = {format_value(output.usd)}: expected a file name ending in "
             f"{', '.join(USD_SUFFIXES)}"
         )
+    kinds = output.surface_meshes
+    for k, kind in enumerate(kinds):
+        if kind in kinds[:k]:
+            raise SceneError(
+                f"[output].surface_meshes = {format_value(list(kinds))}: {format_value(kind)} is listed "
+                'twice; list each of "fluid", "solid" at most once'
+            )
+    if output.surface_files and not kinds:
+        raise SceneError(
+            f"[output].surface_files = {format_value(output.surface_files)}: no surface to write; "
+            'set [output].surface_meshes (e.g. ["fluid"])'
+        )
 
 
 def _validate_render(render: RenderConfig, path: str) -> None:
@@ -258,6 +270,10 @@ def _check_render(config: SceneConfig) -> None:
     """The camera the renderer will build and the frames it will keep, checked before anything is
     simulated: an eye on the target, or looking along the camera's up (+Y), has no view direction."""
     rc = config.render
+    if rc.surfaces and not config.output.surface_meshes:
+        raise SceneError(
+            '[render].surfaces = true: there is no surface mesh to draw; set [output].surface_meshes (e.g. ["fluid"])'
+        )
     rendered = config.simulation.frames // rc.every + 1  # frame 0 and the multiples of `every`
     keeper = "animation" if rc.animation else "contact_sheet" if rc.contact_sheet else ""
     frames = rendered if keeper else 0

@@ -61,7 +61,8 @@ def _type_name(tp: Any, meta: dict | None = None) -> str:
     if origin is tuple:
         return f"a list of {len(typing.get_args(tp))} numbers"
     if origin is list:
-        return "a list of tables"
+        (item,) = typing.get_args(tp)
+        return "a list of tables" if dataclasses.is_dataclass(item) else f"a list, each {_type_name(item)}"
     if origin in (typing.Union, types.UnionType):
         return " or ".join(_type_name(a, meta) for a in typing.get_args(tp) if a is not type(None))
     if dataclasses.is_dataclass(tp):
@@ -200,14 +201,12 @@ def _check_limits(value: float, path: str, meta: dict) -> None:
 
 
 def _key_path(parent: str, key: str, tp: Any) -> str:
-    """``[fluid].viscosity`` style paths; nested tables become ``[fluid.block][0]``."""
+    """``[fluid].viscosity`` style paths; nested tables become ``[fluid.block][0]`` (a list of
+    plain values stays a key: ``[output].surface_meshes[0]``)."""
+    tables = typing.get_origin(tp) is list and dataclasses.is_dataclass(typing.get_args(tp)[0])
     if not parent:
-        return f"[{key}]" if dataclasses.is_dataclass(tp) or typing.get_origin(tp) is list else key
-    if (
-        parent.startswith("[")
-        and parent.endswith("]")
-        and (dataclasses.is_dataclass(tp) or typing.get_origin(tp) is list)
-    ):
+        return f"[{key}]" if dataclasses.is_dataclass(tp) or tables else key
+    if parent.startswith("[") and parent.endswith("]") and (dataclasses.is_dataclass(tp) or tables):
         return f"{parent[:-1]}.{key}]"
     return f"{parent}.{key}"
 

@@ -267,6 +267,30 @@ class OutputConfig:
         "written in 24 ms instead of 3 ms).",
     )
     ply: bool = param(False, "Write each solid's initial samples as a PLY point cloud.")
+    surface_meshes: list[Literal["fluid", "solid"]] = param(
+        doc='Surface meshes to build at every frame (docs/surface.md): "fluid" (the smoothed colour '
+        'field of the fluid particles) and/or "solid" (one mesh per solid object, its samples weighted '
+        "by `remaining`, so it shrinks as it erodes). They go into the USD cache as time-sampled "
+        "Mesh prims and to `surface_files`; empty builds none and compiles nothing of it.",
+        factory=list,
+    )
+    surface_cell: float = param(
+        0.5, "Marching-cubes cell edge over the particle spacing of the meshed set.", "", ge=0.05, le=4.0
+    )
+    surface_radius: float = param(
+        2.0, "Support radius of the surface kernel over the particle spacing.", "", ge=0.5, le=8.0
+    )
+    surface_iso: float = param(
+        0.6, "Level of the colour field (about 1 inside, 0 outside) that is the surface.", "", gt=0, le=1.0
+    )
+    surface_smoothing: int = param(
+        0, "Taubin smoothing passes over each surface mesh (0: none).", "", ge=0, le=100
+    )
+    surface_files: Literal["", "obj", "ply"] = param(
+        "",
+        'Also write each surface mesh of each frame as a file in surfaces/ ("obj" or "ply", '
+        "`<name>_<frame>.obj`); empty: none.",
+    )
 
 
 @dataclass
@@ -312,6 +336,11 @@ class RenderConfig:
         "",
         ge=0,
         le=16,
+    )
+    surfaces: bool = param(
+        False,
+        "Draw the surface meshes of [output].surface_meshes (splats at their vertices, on the "
+        "mesh normals) instead of the particles they stand for.",
     )
     color_by: Literal["phase", "density", "speed", "erosion"] = param(
         "phase",

@@ -27,6 +27,7 @@ from .checkpoint import CHECKPOINT_FILE, CheckpointWriter
 from .images import FrameRenderer
 from .npz import NpzFrameWriter
 from .ply import PlyWriter
+from .surfaces import SurfaceFileWriter
 from .usd_frames import UsdFrameWriter
 
 if TYPE_CHECKING:
@@ -96,6 +97,10 @@ def _image_files(config: SceneConfig, directory: Path) -> list[Path]:
     return _matching(directory / "renders", r"frame_\d{5,}\.png") + extra
 
 
+def _surface_files(config: SceneConfig, directory: Path) -> list[Path]:
+    return _matching(directory / "surfaces", r".+_\d{5,}\.(obj|ply)")
+
+
 def _ply_files(config: SceneConfig, directory: Path) -> list[Path]:
     return [p for p in (directory / f"{solid.label}.ply" for solid in config.solid) if p.is_file()]
 
@@ -127,6 +132,14 @@ WRITERS: tuple[WriterKind, ...] = (
     ),
     WriterKind(
         "ply", "[output].ply", lambda c: c.output.ply, lambda sim, d, r: PlyWriter(d, resume=r), _ply_files
+    ),
+    WriterKind(
+        "surfaces",
+        "[output].surface_files",
+        lambda c: bool(c.output.surface_files),
+        lambda sim, d, r: SurfaceFileWriter(d / "surfaces", sim.config.output.surface_files, resume=r),
+        _surface_files,
+        lambda c, d: [d / "surfaces"],
     ),
     # Last: a checkpoint must never be ahead of the frame files it follows.
     WriterKind(

@@ -96,6 +96,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd
 
 from ..config import OutputConfig
+from . import usd_mesh
 from .usd_schema import (
     DEFAULT_GROUP_COLORS,
     EXTENT,
@@ -224,6 +225,8 @@ class UsdCacheWriter:
         self._flattened = False
         self._fields_per_group: dict[str, set[str]] = {}
         self._mesh_names: set[str] = set()
+        self._surface_names: set[str] = set()
+        """Time-sampled ``UsdGeom.Mesh`` prims (surfaces, :mod:`.usd_mesh`) written so far."""
         self._static_layer: Sdf.Layer | None = None
         self._manifest = Sdf.Layer.CreateAnonymous("manifest.usda")
 
@@ -325,7 +328,12 @@ class UsdCacheWriter:
             self._root.subLayerPaths.append(relative)
         self._save_root()
 
-    def write_frame(self, frame: int, groups: Mapping[str, Mapping[str, Any]]) -> None:
+    def write_frame(
+        self,
+        frame: int,
+        groups: Mapping[str, Mapping[str, Any]],
+        surfaces: Mapping[str, Mapping[str, Any]] | None = None,
+    ) -> None:
         """Write one frame and make it part of the stage on disk before returning.
 
         Args:
@@ -335,6 +343,10 @@ class UsdCacheWriter:
                 N > 0), and optional ``normals`` (N, 3), ``density`` (N,) [kg/m^3], ``pressure`` (N,) [Pa],
                 ``phase``, ``object_id``, ``origin_object`` (N,) int, ``remaining`` (N,), ``colors``
                 (N, 3). A group written before and missing here, or with N = 0, is written as empty arrays.
+            surfaces: prim name -> a triangle mesh of this frame (``vertices`` (V, 3) [m], ``faces``
+                (F, 3), optional ``normals`` (V, 3)), written as a time-sampled ``UsdGeom.Mesh``
+                whose topology may change every frame (:mod:`.usd_mesh`); one written before and
+                missing here is written empty.
 
         Raises:
             ValueError: wrong frame number, unknown field, bad shape, or NaN/Inf anywhere; nothing of
@@ -350,13 +362,23 @@ class UsdCacheWriter:
         for name in groups:
             if name not in self._fields_per_group:
                 self._check_prim_name(name, "group")
-                if name in self._mesh_names:
+                if name in self._mesh_names | self._surface_names:
                     raise ValueError(f"group name {name!r} is already used by a mesh")
+        surfaces = dict(surfaces or {})
+        for name in surfaces:
+            if name not in self._surface_names:
+                self._check_prim_name(name, "surface")
+                if name in self._mesh_names or name in groups or name in self._fields_per_group:
+                    raise ValueError(f"surface name {name!r} is already used by a mesh or a group")
         # Validate and convert everything before touching the disk.
         prepared = {name: self._prepare(name, fields) for name, fields in groups.items()}
         for name in self._fields_per_group:
             if name not in prepared:
                 prepared[name] = self._prepare(name, {})
+        meshes = {
+            name: usd_mesh.prepare_surface(name, surfaces.get(name, {}), self._length_scale)
+            for name in self._surface_names | set(surfaces)
+        }
 
         # Fields per group including this frame's; committed only once the frame is on disk.
         fields_per_group = {
@@ -365,16 +387,19 @@ class UsdCacheWriter:
         }
         new_declarations = any(
             keys != self._fields_per_group.get(name) for name, keys in fields_per_group.items()
-        )
+        ) or not set(meshes) <= self._surface_names
         # An empty group gets every field it has ever had, so all its arrays agree (length 0).
         for name, values in prepared.items():
             if len(values["positions"]) == 0:
                 for field in fields_per_group[name] - set(values):
                     values[field] = FIELDS[field].vt_array(0)
 
-        _atomic_export(self._build_frame_layer(frame, prepared), self._frame_path(frame), self.file_format)
+        _atomic_export(
+            self._build_frame_layer(frame, prepared, meshes), self._frame_path(frame), self.file_format
+        )
         if new_declarations:
             self._fields_per_group.update(fields_per_group)
+            self._surface_names |= set(meshes)
             self._declare_groups()
             _atomic_export(self._manifest, self._manifest_path, "usda")
         # From here on the in-memory root names only complete frame layers, so close() may save it
@@ -479,7 +504,10 @@ class UsdCacheWriter:
                 Sdf.Layer.OpenAsAnonymous(str(self._manifest_path)) if self._manifest_path.is_file() else None
             )
             groups = {} if manifest is None else _groups_of(manifest, ("",))
-            self._fields_per_group = {name: _fields_of(prim) for name, prim in groups.items()}
+            self._surface_names = {name for name, prim in groups.items() if usd_mesh.is_surface(prim)}
+            self._fields_per_group = {
+                name: _fields_of(prim) for name, prim in groups.items() if name not in self._surface_names
+            }
         else:
             missing = self._split_flat(old, frames)
         if not frames or missing:
@@ -499,14 +527,16 @@ class UsdCacheWriter:
         """Write the frame layers of ``frames`` from the time samples of a flattened cache; returns
         the frames it lacks (then nothing is written)."""
         prims = _groups_of(flat, ("Points",))
+        surfaces = {n: p for n, p in _groups_of(flat, ("Mesh",)).items() if usd_mesh.is_surface(p)}
         sampled = {
             prim.name: set(flat.ListTimeSamplesForPath(prim.path.AppendProperty("points")))
-            for prim in prims.values()
+            for prim in (*prims.values(), *surfaces.values())
         }
         missing = [f for f in frames if not any(f in times for times in sampled.values())]
         if missing:
             return missing
         self._fields_per_group = {name: _fields_of(prim) for name, prim in prims.items()}
+        self._surface_names = set(surfaces)
         for frame in frames:
             prepared = {}
             for name, prim in prims.items():
@@ -518,8 +548,9 @@ class UsdCacheWriter:
                     value = flat.QueryTimeSample(attribute.path, frame) if key else None
                     if value is not None:
                         prepared[name][key] = value
+            meshes = {name: usd_mesh.surface_samples(flat, prim, frame) for name, prim in surfaces.items()}
             _atomic_export(
-                self._build_frame_layer(frame, prepared), self._frame_path(frame), self.file_format
+                self._build_frame_layer(frame, prepared, meshes), self._frame_path(frame), self.file_format
             )
         return []
 
@@ -543,7 +574,9 @@ class UsdCacheWriter:
         except OSError:  # a file that is not ours: leave the folder
             pass
 
-    def _build_frame_layer(self, frame: int, prepared: dict[str, dict[str, Any]]) -> Sdf.Layer:
+    def _build_frame_layer(
+        self, frame: int, prepared: dict[str, dict[str, Any]], meshes: dict | None = None
+    ) -> Sdf.Layer:
         layer = Sdf.Layer.CreateAnonymous(f"frame{frame}{self._ext}")
         self._set_metadata(layer, frame)
         with Sdf.ChangeBlock():
@@ -553,6 +586,8 @@ class UsdCacheWriter:
                 for key, value in values.items():
                     spec = declare_attribute(prim, EXTENT if key == EXTENT.attribute else FIELDS[key])
                     layer.SetTimeSample(spec.path, frame, value)
+            for name, values in (meshes or {}).items():
+                usd_mesh.write_samples(layer, world, name, values, frame)
         return layer
 
     def _declare_groups(self) -> None:
@@ -566,6 +601,9 @@ class UsdCacheWriter:
                 for field in fields:
                     declare_attribute(prim, field)
                     declare_attribute(manifest_prim, field)
+            for name in sorted(self._surface_names):
+                usd_mesh.declare_surface(child_prim(self._world, name, Sdf.SpecifierDef, "Mesh"), root=True)
+                usd_mesh.declare_surface(child_prim(manifest_world, name, Sdf.SpecifierOver), root=False)
 
     def _update_clips(self) -> None:
         last = self.next_frame - 1

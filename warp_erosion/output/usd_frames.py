@@ -7,6 +7,9 @@ What the stage holds, for a scene with solids ``bunny`` and ``rock``::
     /World/rock        Points: the rock's
     /World/bunny_mesh  Mesh: the bunny's source mesh, for context (not time-sampled)
     /World/rock_mesh   Mesh
+    /World/fluid_surface  Mesh, time-sampled: the fluid's surface, with [output].surface_meshes
+    /World/bunny_surface  Mesh, time-sampled: the bunny's eroded surface (points, faces and
+                          normals per frame; the topology changes from frame to frame)
 
 Each solid is its own prim, named after its ``[[solid]].name`` (made a valid USD name), so a DCC
 tool can shade, hide or simulate each object on its own; ``remaining`` (1 intact … 0 used up) shades
@@ -34,6 +37,8 @@ FLUID_PRIM = Phase.FLUID.label
 """Name of the fluid's Points prim (``/World/fluid``)."""
 MESH_SUFFIX = "_mesh"
 """A solid's context mesh is ``/World/<its prim name><MESH_SUFFIX>``."""
+SURFACE_SUFFIX = "_surface"
+"""The surface mesh of a group (fluid, a solid) is ``/World/<its prim name><SURFACE_SUFFIX>``."""
 
 _FLUID_FIELDS = ("positions", "velocities", "ids", "widths", "density", "pressure", "phase")
 # Density and pressure are fluid-only quantities (0 on solids): the solids carry the erosion state.
@@ -101,8 +106,22 @@ class UsdFrameWriter:
         for k, name in enumerate(self.object_prims):
             mine = solid & (object_id == k)
             groups[name] = {key: data[key][mine] for key in _SOLID_FIELDS}
-        self._cache.write_frame(sim.frame, groups)
+        self._cache.write_frame(sim.frame, groups, self._surfaces(sim))
         return self.path
+
+    def _surfaces(self, sim: Simulation) -> dict:
+        """This frame's surface meshes by prim name (none unless [output].surface_meshes)."""
+        if not sim.config.output.surface_meshes:
+            return {}
+        prims = self.object_prims
+        return {
+            (FLUID_PRIM if m.object_index < 0 else prims[m.object_index]) + SURFACE_SUFFIX: {
+                "vertices": m.vertices,
+                "faces": m.faces,
+                "normals": m.normals,
+            }
+            for m in sim.surface_meshes().values()
+        }
 
     def close(self) -> None:
         self._cache.close()
@@ -112,15 +131,15 @@ def object_prim_names(names: list[str]) -> list[str]:
     """A distinct valid USD prim name for each solid object's name: letters, digits and '_' kept,
     anything else made '_', a leading digit prefixed with '_'; a name taken already (by the fluid
     prim, an earlier object or one's ``_mesh`` prim) gets ``_1``, ``_2``, ... appended."""
-    taken = {FLUID_PRIM, FLUID_PRIM + MESH_SUFFIX}
+    taken = {FLUID_PRIM, FLUID_PRIM + MESH_SUFFIX, FLUID_PRIM + SURFACE_SUFFIX}
     prims = []
     for name in names:
         clean = "".join(c if (c.isascii() and c.isalnum()) or c == "_" else "_" for c in name) or "solid"
         clean = clean if not clean[0].isdigit() else f"_{clean}"
         candidate, n = clean, 0
-        while candidate in taken or candidate + MESH_SUFFIX in taken:
+        while {candidate, candidate + MESH_SUFFIX, candidate + SURFACE_SUFFIX} & taken:
             n += 1
             candidate = f"{clean}_{n}"
-        taken |= {candidate, candidate + MESH_SUFFIX}
+        taken |= {candidate, candidate + MESH_SUFFIX, candidate + SURFACE_SUFFIX}
         prims.append(candidate)
     return prims

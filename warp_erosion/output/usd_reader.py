@@ -8,6 +8,7 @@ import os
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom
 
+from .usd_mesh import is_surface, read_surface
 from .usd_schema import FIELD_BY_ATTRIBUTE, FIELDS
 
 __all__ = ["read_usd_frames", "solid_groups"]
@@ -16,7 +17,8 @@ Frames = dict[int | float, dict[str, dict[str, np.ndarray]]]
 
 
 def read_usd_frames(path: str | os.PathLike) -> Frames:
-    """Read every time-sampled ``UsdGeom.Points`` prim of a stage back into numpy arrays.
+    """Read every time-sampled ``UsdGeom.Points`` prim, and every time-sampled surface
+    (``UsdGeom.Mesh``), of a stage back into numpy arrays.
 
     Works on both layouts of :class:`UsdCacheWriter` (value clips, or one flattened file) and on
     any other cache of Points prims.
@@ -27,7 +29,9 @@ def read_usd_frames(path: str | os.PathLike) -> Frames:
         ``widths`` [m], ``ids``, ``normals``, ``density``, ``pressure``, ``phase``, ``remaining``,
         ``object_id``, ``origin_object``, ``colors``). Lengths are converted to metres with the stage's
         metersPerUnit. A group without a value at a frame is left out of that frame; integral frame
-        numbers are ints.
+        numbers are ints. A time-sampled Mesh prim (``fluid_surface``, ``<solid>_surface``) reads
+        as ``vertices`` (V, 3) [m], ``faces`` (F, 3) and ``normals`` (:mod:`.usd_mesh`); static
+        meshes (a solid's source mesh) have no time samples and are not read.
     """
     path = str(path)
     # A layer still in the registry (an earlier read) would be served stale: the writer replaces the
@@ -41,7 +45,9 @@ def read_usd_frames(path: str | os.PathLike) -> Frames:
     meters = UsdGeom.GetStageMetersPerUnit(stage)
     top = stage.GetDefaultPrim() or stage.GetPseudoRoot()
     prims = [prim for prim in Usd.PrimRange(top) if prim.IsA(UsdGeom.Points)]
-    times = sorted({t for prim in prims for t in prim.GetAttribute("points").GetTimeSamples()})
+    surfaces = [p for p in Usd.PrimRange(top) if p.IsA(UsdGeom.Mesh) and is_surface(p)]
+    sampled = {prim: set(prim.GetAttribute("points").GetTimeSamples()) for prim in prims + surfaces}
+    times = sorted(set().union(*sampled.values()))
 
     frames: Frames = {}
     for time in times:
@@ -64,6 +70,9 @@ def read_usd_frames(path: str | os.PathLike) -> Frames:
                 group[field] = array
             if "positions" in group:
                 frame[prim.GetName()] = group
+        for prim in surfaces:
+            if time in sampled[prim]:
+                frame[prim.GetName()] = read_surface(prim, time, meters)
     return frames
 
 

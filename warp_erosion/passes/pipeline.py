@@ -6,7 +6,7 @@
     step         xsph, integrate_positions (walls fused), neighbour_grid, gather,
                  density_pressure, fluid_forces, surface_tension, integrate_velocities, erosion
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
-                 fluid_in_solids
+                 fluid_in_solids, surface_meshes
     check        stability_check
 """
 
@@ -24,6 +24,7 @@ from .sph import (
     WALLS,
     XSPH,
 )
+from .surface import SURFACE_MESHES
 
 PIPELINE = (
     REORDER,
@@ -42,5 +43,6 @@ PIPELINE = (
     EROSION,
     EXPOSURE,
     FLUID_IN_SOLIDS,
+    SURFACE_MESHES,
     STABILITY_CHECK,
 )

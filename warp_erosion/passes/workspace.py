@@ -33,7 +33,8 @@ class Workspace:
 
     Step inputs, set by the time loop before a stage runs: ``stage`` (its name), ``dt`` (the
     step [s]; 0 outside a step), ``erosion_dt`` (time the erosion law covers this step, 0: not
-    due), ``detached`` (samples detached in this frame's detach pass).
+    due), ``detached`` (samples detached in this frame's detach pass), ``clock`` ((frame,
+    step count) of the frame that ends, set before the "frame end" stage).
     """
 
     def __init__(self, scene, model, features: Features, device, *, cell_size: float, list_capacity: int):
@@ -60,6 +61,10 @@ class Workspace:
         self.dt = 0.0
         self.erosion_dt = 0.0
         self.detached = 0
+        self.clock: tuple[int, int] | None = None
+        self.surfaces = None
+        """The surface meshes' state (:class:`warp_erosion.surface.frame.Surfaces`), made by the
+        surface pass or the first ``Simulation.surface_meshes()``."""
         self.launch_counts: Counter[str] = Counter()
         self.pass_seconds: Counter[str] | None = None  # set while profiling
         self.scratch: dict[str, wp.array] = {}

@@ -104,7 +104,34 @@ def particle_splats(state: dict, sim, color_by: str, surface_splats: int) -> Spl
     return Splats(x, normals, radii, colors, facing)
 
 
-STATE_FIELDS = ("positions", "velocities", "normals", "density", "phase", "mass", "remaining")
+def with_surface_meshes(splats: Splats, state: dict, sim, meshes: dict) -> Splats:
+    """``splats`` with the particles of each meshed set replaced by splats at its mesh's
+    vertices (radius one marching-cubes cell, normals the mesh's): the fluid by the "fluid" mesh
+    in the fluid colour, each meshed solid object by its mesh in the solid colour."""
+    live = (state["phase"] == FLUID) | (state["phase"] == SOLID)
+    phase, object_id = state["phase"][live], state["object_id"][live]
+    keep = np.ones(len(phase), bool)
+    parts = []
+    for mesh in meshes.values():
+        if mesh.object_index < 0:
+            keep &= phase != FLUID
+            code = FLUID
+        else:
+            keep &= ~((phase == SOLID) & (object_id == mesh.object_index))
+            code = SOLID
+        n = len(mesh.vertices)
+        colour = colour_map(np.full(n, code, np.int32), "phase")
+        parts.append((mesh.vertices, mesh.normals, np.full(n, mesh.cell, np.float32), colour))
+    return Splats(
+        np.concatenate([splats.positions[keep]] + [p[0] for p in parts]),
+        np.concatenate([splats.normals[keep]] + [p[1] for p in parts]),
+        np.concatenate([splats.radii[keep]] + [p[2] for p in parts]),
+        np.concatenate([splats.colors[keep]] + [p[3] for p in parts]),
+        np.concatenate([splats.facing[keep]] + [np.zeros(len(p[0]), bool) for p in parts]),
+    )
+
+
+STATE_FIELDS = ("positions", "velocities", "normals", "density", "phase", "mass", "remaining", "object_id")
 """The particle fields :func:`particle_splats` reads."""
 
 
@@ -117,9 +144,12 @@ def render_state(
     lights: list[Light] | None = None,
     color_by: str | None = None,
     surface_splats: int | None = None,
+    surfaces: bool | None = None,
 ) -> Image:
     """One frame of ``sim`` (its current state, or ``state``: host arrays of :data:`STATE_FIELDS`)
-    as an :class:`Image`, with the scene's ``[render]`` settings where an argument is None."""
+    as an :class:`Image`, with the scene's ``[render]`` settings where an argument is None;
+    ``surfaces``: draw the surface meshes (``sim.surface_meshes()``) instead of the particles
+    they stand for (:func:`with_surface_meshes`)."""
     rc = sim.config.render
     if state is None:
         state = sim.state.numpy(STATE_FIELDS)
@@ -129,6 +159,8 @@ def render_state(
         rc.color_by if color_by is None else color_by,
         rc.surface_splats if surface_splats is None else int(surface_splats),
     )
+    if rc.surfaces if surfaces is None else surfaces:
+        splats = with_surface_meshes(splats, state, sim, sim.surface_meshes())
     renderer = renderer or SplatRenderer(sim.device)
     image, _ = renderer.render(
         splats.positions,

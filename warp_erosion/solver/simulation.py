@@ -270,6 +270,7 @@ class Simulation:
         ws.erosion_dt = self._erosion_pending * self.dt if self.particle_count else 0.0
         self._erosion_pending = 0
         ws.detached = 0
+        ws.clock = (self.frame, self.step_count)
         if self.particle_count:
             self._run_stage("frame end")
         self.detached_count += ws.detached
@@ -477,6 +478,16 @@ class Simulation:
             detached=self.detached_count,
             initial_solid=float(p.mass[p.phase == SOLID].astype(np.float64).sum()),
         )
+
+    def surface_meshes(self, kinds: Sequence[str] | None = None) -> dict:
+        """Surface meshes of the current state (warp_erosion/surface/, docs/surface.md): name
+        ("fluid", each solid's name) → :class:`~warp_erosion.surface.SurfaceMesh` (``vertices``,
+        ``faces``, ``normals`` as NumPy, ``to_trimesh()``). ``kinds``: "fluid" and/or "solid"
+        (default the scene's ``[output].surface_meshes``, or both). The frame-end pass's meshes
+        when the scene asks for them, else made now."""
+        from ..surface.frame import meshes_of
+
+        return meshes_of(self, kinds)
 
     # ---------------------------------------------------------------------------------------
     # Checkpoints (solver/checkpoint.py)

@@ -65,11 +65,20 @@ class SurfaceMesh:
 
     ``vertices`` (V, 3) float32 [m], ``faces`` (F, 3) int32 (counter-clockwise seen from
     outside), ``normals`` (V, 3) float32 unit outward vertex normals; ``cell`` the marching-cubes
-    cell [m] it was made with.
+    cell [m] it was made with; ``object_index`` the solid object it is the surface of (-1: fluid).
     """
 
-    def __init__(self, name: str, vertices: wp.array, faces: wp.array, normals: wp.array, cell: float):
+    def __init__(
+        self,
+        name: str,
+        vertices: wp.array,
+        faces: wp.array,
+        normals: wp.array,
+        cell: float,
+        object_index: int = -1,
+    ):
         self.name = name
+        self.object_index = int(object_index)
         self.device_vertices, self.device_faces, self.device_normals = vertices, faces, normals
         self.cell = float(cell)
 
@@ -201,14 +210,22 @@ class SurfaceMesher:
             )
 
     def mesh(
-        self, name: str, kind: int, object_index: int, spacing: float, options: SurfaceOptions, phase, object_id, remaining
+        self,
+        name: str,
+        kind: int,
+        object_index: int,
+        spacing: float,
+        options: SurfaceOptions,
+        phase,
+        object_id,
+        remaining,
     ) -> SurfaceMesh:
         """The surface of one set of the particles given to :meth:`build`: the fluid
         (``kind`` 0) or solid object ``object_index`` (``kind`` 1), from the state arrays."""
         radius, cell = options.radius * spacing, options.cell * spacing
         count, (low, high) = self.select(kind, object_index, phase, object_id, remaining)
         if count == 0:
-            return self._empty(name, cell)
+            return self.empty(name, cell, object_index)
         self.scale(radius)
         corner, size, dims = node_grid(low, high, cell, radius, self.max_nodes)
         if size > cell * (1 + 1e-9) and not self.warned_coarse:
@@ -223,9 +240,9 @@ class SurfaceMesher:
             field, threshold=-float(options.iso), lower=tuple(corner.tolist()), upper=tuple(upper.tolist())
         )
         if faces.shape[0] == 0:
-            return self._empty(name, size)
+            return self.empty(name, size, object_index)
         vertices = self.smooth(vertices, faces, options.smoothing)
-        return SurfaceMesh(name, vertices, faces, self.normals(radius, vertices), size)
+        return SurfaceMesh(name, vertices, faces, self.normals(radius, vertices), size, object_index)
 
     def smooth(self, vertices: wp.array, faces: wp.array, passes: int) -> wp.array:
         """``passes`` Taubin λ|μ passes (float atomics: on CUDA the sums' order, and so the last
@@ -240,8 +257,16 @@ class SurfaceMesher:
             for factor in (TAUBIN_LAMBDA, TAUBIN_MU):
                 sums.zero_()
                 counts.zero_()
-                wp.launch(k_surface.edge_sums, faces.shape[0] // 3, [vertices, faces], [sums, counts], device=self.device)
-                wp.launch(k_surface.umbrella_step, v, [factor, sums, counts, vertices], [other], device=self.device)
+                wp.launch(
+                    k_surface.edge_sums,
+                    faces.shape[0] // 3,
+                    [vertices, faces],
+                    [sums, counts],
+                    device=self.device,
+                )
+                wp.launch(
+                    k_surface.umbrella_step, v, [factor, sums, counts, vertices], [other], device=self.device
+                )
                 vertices, other = other, vertices
         return vertices
 
@@ -270,9 +295,12 @@ class SurfaceMesher:
             )
         return out.numpy()
 
-    def _empty(self, name: str, cell: float) -> SurfaceMesh:
+    def empty(self, name: str, cell: float, object_index: int = -1) -> SurfaceMesh:
+        """A mesh of no triangles (an empty set, or one too thin for the iso level)."""
         vec = wp.zeros(0, dtype=wp.vec3, device=self.device)
-        return SurfaceMesh(name, vec, wp.zeros(0, dtype=wp.int32, device=self.device), vec, cell)
+        return SurfaceMesh(
+            name, vec, wp.zeros(0, dtype=wp.int32, device=self.device), vec, cell, object_index
+        )
 
 
 def set_arrays(weights: np.ndarray | None, count: int, device) -> tuple[wp.array, wp.array, wp.array]:
@@ -315,4 +343,4 @@ def mesh_points(
     mesher.build(wp.array(points, dtype=wp.vec3, device=device))
     arrays = set_arrays(weights, len(points), device)
     kind = k_surface.KIND_FLUID if weights is None else k_surface.KIND_SOLID
-    return mesher.mesh(name, kind, 0, spacing, options, *arrays)
+    return mesher.mesh(name, kind, 0 if weights is not None else -1, spacing, options, *arrays)

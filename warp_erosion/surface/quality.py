@@ -25,10 +25,8 @@ def _distance_to_mesh(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), out: wp.
     t = wp.tid()
     x = points[t]
     q = wp.mesh_query_point_no_sign(mesh, x, 1.0e10)
-    d = float(-1.0)
-    if q.result:
-        d = wp.length(wp.mesh_eval_position(mesh, q.face, q.u, q.v) - x)
-    out[t] = d
+    d = wp.length(wp.mesh_eval_position(mesh, q.face, q.u, q.v) - x)
+    out[t] = wp.where(q.result, d, -1.0)
 
 
 def enclosed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -50,7 +48,9 @@ def _samples(vertices: np.ndarray, faces: np.ndarray, count: int, seed: int) -> 
     return a[tri] + r1 * ((1 - r2) * (b[tri] - a[tri]) + r2 * (c[tri] - a[tri]))
 
 
-def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, device="cpu") -> np.ndarray:
+def surface_distances(
+    points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, device="cpu"
+) -> np.ndarray:
     """Distance [m] from each point to the nearest point of the triangle mesh."""
     device = wp.get_device(device)
     mesh = wp.Mesh(
