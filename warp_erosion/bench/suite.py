@@ -16,13 +16,14 @@ from .table import GROUPS, BenchRow, join_notes
 
 __all__ = ["MODULE_GROUPS", "MODULE_SIZES", "bench_modules", "run_benchmarks"]
 
-MODULE_GROUPS = ("sampling", "usd", "render")
+MODULE_GROUPS = ("sampling", "usd", "render", "surface")
 """The groups measured by a module of their own (``warp_erosion.bench.<group>``), in table order."""
 
 MODULE_SIZES = {
     "sampling": {"quick": (10**4,), "default": (10**4, 10**5)},
     "usd": {"quick": (10**4,), "default": (10**4, 10**5)},
     "render": {"quick": (10**4,), "default": (10**4, 10**5)},
+    "surface": {"quick": (10**4, 10**5), "default": (10**5, 10**6)},
 }
 """Particle (sample, splat) counts of the module groups, with ``--quick`` and without."""
 
@@ -107,6 +108,8 @@ def bench_modules(device: str, groups: Iterable[str], quick: bool) -> list[Bench
                 rows += _sampling_rows(module, device, sizes, repeats)
             elif name == "usd":
                 rows += _usd_rows(module, sizes, 3 if quick else 5)
+            elif name == "surface":
+                rows += module.surface_rows(device, sizes, 3 if quick else 5)
             else:
                 width, height = (640, 360) if quick or not wp.get_device(device).is_cuda else (1920, 1080)
                 rows += _render_rows(module, device, sizes, width, height, repeats)
