@@ -527,7 +527,11 @@ class UsdCacheWriter:
         """Write the frame layers of ``frames`` from the time samples of a flattened cache; returns
         the frames it lacks (then nothing is written)."""
         prims = _groups_of(flat, ("Points",))
-        surfaces = {n: p for n, p in _groups_of(flat, ("Mesh",)).items() if usd_mesh.is_surface(p)}
+        surfaces = {  # time-sampled meshes; a solid's static source mesh is not one
+            n: p
+            for n, p in _groups_of(flat, ("Mesh",)).items()
+            if usd_mesh.is_surface(p) and flat.ListTimeSamplesForPath(p.path.AppendProperty("points"))
+        }
         sampled = {
             prim.name: set(flat.ListTimeSamplesForPath(prim.path.AppendProperty("points")))
             for prim in (*prims.values(), *surfaces.values())
