@@ -250,3 +250,10 @@ def test_surface_files_and_usd_meshes(device, tmp_path):
         np.testing.assert_allclose(read["normals"], last[name].normals, rtol=1e-6)
     assert len(frames[0]["fluid_surface"]["faces"]) != len(frames[2]["fluid_surface"]["faces"])
     assert validation_problems(tmp_path / "cache.usda") == []
+
+
+def test_renderer_draws_the_mesh_vertices(device):
+    sim = Simulation(_scene(device, surface_meshes=["fluid"]), device)
+    points = sim.render(width=64, height=48, surfaces=False).pixels
+    mesh = sim.render(width=64, height=48, surfaces=True).pixels
+    assert points.shape == mesh.shape and not np.allclose(points, mesh)

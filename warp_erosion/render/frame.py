@@ -153,13 +153,15 @@ def render_state(
     rc = sim.config.render
     if state is None:
         state = sim.state.numpy(STATE_FIELDS)
+    meshes = rc.surfaces if surfaces is None else surfaces
     splats = particle_splats(
         state,
         sim,
         rc.color_by if color_by is None else color_by,
-        rc.surface_splats if surface_splats is None else int(surface_splats),
+        # A surface mesh closes the fluid itself: no extra splats then.
+        0 if meshes else rc.surface_splats if surface_splats is None else int(surface_splats),
     )
-    if rc.surfaces if surfaces is None else surfaces:
+    if meshes:
         splats = with_surface_meshes(splats, state, sim, sim.surface_meshes())
     renderer = renderer or SplatRenderer(sim.device)
     image, _ = renderer.render(
