@@ -7,7 +7,7 @@
                  neighbour_grid, gather, density_pressure, gradient_correction, fluid_forces,
                  surface_normals, surface_tension, integrate_velocities, erosion
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
-                 fluid_in_solids, emission_report
+                 fluid_in_solids, emission_report, surface_meshes
     check        stability_check
 """
 
@@ -27,6 +27,7 @@ from .sph import (
     WALLS,
     XSPH,
 )
+from .surface import SURFACE_MESHES
 
 PIPELINE = (
     REORDER,
@@ -51,5 +52,6 @@ PIPELINE = (
     EXPOSURE,
     FLUID_IN_SOLIDS,
     EMISSION_REPORT,
+    SURFACE_MESHES,
     STABILITY_CHECK,
 )

@@ -33,7 +33,8 @@ class Workspace:
 
     Step inputs, set by the time loop before a stage runs: ``stage`` (its name), ``dt`` (the
     step [s]; 0 outside a step), ``erosion_dt`` (time the erosion law covers this step, 0: not
-    due), ``detached`` (samples detached in this frame's detach pass).
+    due), ``detached`` (samples detached in this frame's detach pass), ``clock`` ((frame,
+    step count) of the frame that ends, set before the "frame end" stage).
     """
 
     def __init__(self, scene, model, features: Features, device, *, cell_size: float, list_capacity: int):
@@ -65,6 +66,10 @@ class Workspace:
         """Simulated time at the start of the stage (a step's start) [s]."""
         self.sources = None
         """The emitters', sinks' and moving solids' host state (passes/sources.py), or None."""
+        self.clock: tuple[int, int] | None = None
+        self.surfaces = None
+        """The surface meshes' state (:class:`warp_erosion.surface.frame.Surfaces`), made by the
+        surface pass or the first ``Simulation.surface_meshes()``."""
         self.launch_counts: Counter[str] = Counter()
         self.pass_seconds: Counter[str] | None = None  # set while profiling
         self.scratch: dict[str, wp.array] = {}

@@ -284,6 +284,7 @@ class Simulation:
         self._erosion_pending = 0
         ws.detached = 0
         ws.time = self.time
+        ws.clock = (self.frame, self.step_count)
         if self.particle_count:
             self._run_stage("frame end")
         self.detached_count += ws.detached
@@ -494,6 +495,16 @@ class Simulation:
             detached=self.detached_count,
             initial_solid=float(p.mass[p.phase == SOLID].astype(np.float64).sum()),
         )
+
+    def surface_meshes(self, kinds: Sequence[str] | None = None) -> dict:
+        """Surface meshes of the current state (warp_erosion/surface/, docs/surface.md): name
+        ("fluid", each solid's name) → :class:`~warp_erosion.surface.SurfaceMesh` (``vertices``,
+        ``faces``, ``normals`` as NumPy, ``to_trimesh()``). ``kinds``: "fluid" and/or "solid"
+        (default the scene's ``[output].surface_meshes``, or both). The frame-end pass's meshes
+        when the scene asks for them, else made now."""
+        from ..surface.frame import meshes_of
+
+        return meshes_of(self, kinds)
 
     # ---------------------------------------------------------------------------------------
     # Checkpoints (solver/checkpoint.py)
