@@ -35,36 +35,7 @@ already in place). Each frame layer also carries the stage metadata and is a val
 the interpreter) leaves the streaming layout behind -- still a valid stage with every finished frame,
 which ``resume_after`` continues and flattens at its end.
 
-Why not rewrite one file at the end of each frame (the other way to keep one file kill-safe): that
-writes O(frames^2) bytes. Measured here (2-core machine, usd-core 26.11, the default scene's size:
-6 720 fluid points and 5 682 solid samples with every field, 27 MB for 61 frames): rewriting the whole
-file after each frame costs 5 ms at frame 1 and ~100 ms at frame 60, about 3 s over 60 frames (7% of the
-default run's 43 s) and ~100x that over 600; streaming costs the same 4-6 ms every frame, and the final
-flatten of 61 frames 0.2 s (each frame layer read once, the file written once). The price of
-flattening at the end is that the single file exists only once the writer closes, and that the
-flatten holds the whole cache in memory once (27 MB here; ~36 GB for 10^6 points over 1 000 frames:
-use "clips" for such runs).
-
-Measured (2-core development machine, usd-core 26.11; ``python -m warp_erosion.bench.usd``; frames of
-two groups with positions, velocities, ids and a scalar width, plus the extent and default colour the
-writer adds; "all fields" adds normals, density, pressure, phase and colours; median over 10 frames)::
-
-    format  points  fields  ms/frame  MB/frame
-    usdc    1e5     basic        7.0      3.6    (36 B/point)
-    usdc    1e5     all         11.8      5.1
-    usda    1e5     basic       74.5     10.7    (~10x slower, 3x larger than usdc)
-    usdc    1e6     basic    43 - 80     36.0    (spread over 6 runs: other jobs on the same cores,
-    usdc    1e6     all      85 - 220    51.4     page faults of the fresh 12 MB buffers)
-
-The per-frame work is the numpy -> ``Vt`` copies (``Vt`` arrays are read-only from Python, so there is
-no cheaper path), ``UsdGeom.Points.ComputeExtent`` and the crate write of the frame layer (~1.5 GB/s).
-25 writers SIGKILLed at random moments all left a stage that opens with a gap-free run of frames.
-Rejected as well: one growing ``.usdc`` saved in place each frame (crate ``Save()`` appends, but of 25
-writers SIGKILLed at random moments 14 left a file that no longer opens, losing every frame) and
-explicit clip lists (the root grows by 30-60 bytes per frame, ~50 ms per frame at 10 000 frames).
-
-Checkers: ``UsdUtils.ComplianceChecker`` is gone from usd-core 26.11; its successor ``UsdValidation``
-(all registered validators) reports no errors or warnings on either layout or on a frame layer.
+Why streaming, what it costs per frame, and what else was tried and measured: docs/usd.md.
 
 Notes for users
 ---------------
