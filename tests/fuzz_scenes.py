@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 from warp_erosion.config import SceneConfig, SceneError, load_scene_config
 from warp_erosion.docs import collect_tables
 from warp_erosion.mesh import BUILTIN_MESHES, MeshError, TriangleMesh
-from warp_erosion.model import FLUID, SOLID
+from warp_erosion.model import FLUID, INACTIVE, SOLID
 from warp_erosion.scene import Scene
 
 # No example database (the runs leave nothing behind in the work tree) and derandomized: CI
@@ -100,11 +100,17 @@ def check_scene(config: SceneConfig, data: Any) -> Scene | None:
         return None
     event("Scene built")
     p = scene.particles
-    assert 0 < len(p) <= MAX_PARTICLES
+    assert 0 < len(p)
+    active = p.phase != INACTIVE  # the spare slots of [simulation].capacity: massless, parked
+    capacity = config.simulation.capacity
+    if capacity:
+        assert len(p) == max(capacity, int(active.sum()))
+    elif not config.emitter:
+        assert active.all()
     assert scene.fluid_particle_count > 0
-    assert scene.fluid_particle_count + scene.solid_particle_count == len(p)
-    assert np.isfinite(p.positions).all() and np.isfinite(p.mass).all() and (p.mass > 0).all()
-    assert set(np.unique(p.phase)) <= {FLUID, SOLID}
+    assert scene.fluid_particle_count + scene.solid_particle_count == active.sum() <= MAX_PARTICLES
+    assert np.isfinite(p.positions).all() and np.isfinite(p.mass).all() and (p.mass[active] > 0).all()
+    assert set(np.unique(p.phase[active])) <= {FLUID, SOLID} and (p.mass[~active] == 0).all()
     if config.domain.walls != "none":
         lo, hi = np.asarray(config.domain.lower), np.asarray(config.domain.upper)
         assert ((p.positions >= lo - 1e-5) & (p.positions <= hi + 1e-5)).all()

@@ -122,7 +122,15 @@ def _refusal_cases() -> list[tuple[str, str, Any]]:
 
 
 REFUSAL_CASES = _refusal_cases()
-_KEY_PATHS = {"": "{key}", "fluid.block": "[fluid.block][{index}].{key}", "solid": "[solid][0].{key}"}
+_KEY_PATHS = {
+    "": "{key}",
+    "fluid.block": "[fluid.block][{index}].{key}",
+    "solid": "[solid][0].{key}",
+    "solid.motion": "[solid][0].motion.{key}",
+    "solid.motion.keyframes": "[solid][0].motion.keyframes[0].{key}",
+    "emitter": "[emitter][0].{key}",
+    "sink": "[sink][0].{key}",
+}
 
 
 def test_the_refusal_base_scene_is_valid():
@@ -139,6 +147,12 @@ def test_a_forbidden_value_is_refused_naming_its_key(case, index):
         node = data["fluid"]["block"][index]
     elif table == "solid":
         node = data["solid"][0]
+    elif table == "solid.motion":
+        node = data["solid"][0].setdefault("motion", {})
+    elif table == "solid.motion.keyframes":
+        node = data["solid"][0].setdefault("motion", {}).setdefault("keyframes", [{}])[0]
+    elif table in ("emitter", "sink"):  # lists of tables VALID_SCENE has none of
+        node = data.setdefault(table, [{}])[0]
     elif node is None:
         node = data.setdefault(table, {})
     node[key] = value

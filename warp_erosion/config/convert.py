@@ -14,6 +14,7 @@ import dataclasses
 import difflib
 import math
 import os
+import re
 import types
 import typing
 from typing import Any, Literal
@@ -202,11 +203,13 @@ def _check_limits(value: float, path: str, meta: dict) -> None:
 
 def _key_path(parent: str, key: str, tp: Any) -> str:
     """``[fluid].viscosity`` style paths; nested tables become ``[fluid.block][0]`` (a list of
-    plain values stays a key: ``[output].surface_meshes[0]``)."""
+    plain values stays a key: ``[output].surface_meshes[0]``), and a table inside an entry of a
+    list of tables a key of that entry: ``[solid][0].motion.type``."""
     tables = typing.get_origin(tp) is list and dataclasses.is_dataclass(typing.get_args(tp)[0])
     if not parent:
         return f"[{key}]" if dataclasses.is_dataclass(tp) or tables else key
-    if parent.startswith("[") and parent.endswith("]") and (dataclasses.is_dataclass(tp) or tables):
+    in_table = parent.startswith("[") and parent.endswith("]") and not re.search(r"\[\d+\]$", parent)
+    if in_table and (dataclasses.is_dataclass(tp) or tables):
         return f"{parent[:-1]}.{key}]"
     return f"{parent}.{key}"
 
