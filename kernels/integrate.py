@@ -22,6 +22,47 @@ from .smoothing import w_poly6
 wp.set_module_options({"enable_backward": False})
 
 
+@wp.struct
+class Moved:
+    """A particle's position and velocity after the wall projection."""
+
+    x: wp.vec3
+    v: wp.vec3
+
+
+@functools.cache
+def wall_projection(floor_only: bool):
+    """``project(x, v, lower, upper, restitution) -> Moved``: the paper's wall projection, a
+    fluid particle that left the box put back on the wall, its normal velocity reflected with
+    the restitution coefficient (the floor y = lower.y only, with ``floor_only``)."""
+
+    @wp.func
+    def project(
+        x_in: wp.vec3, v_in: wp.vec3, domain_lower: wp.vec3, domain_upper: wp.vec3, restitution: float
+    ):
+        x = x_in
+        v = v_in
+        for a in range(3):
+            if wp.static(floor_only):
+                if a != 1:
+                    continue
+            if x[a] < domain_lower[a]:
+                x[a] = domain_lower[a]
+                if v[a] < 0.0:
+                    v[a] = -restitution * v[a]
+            if wp.static(not floor_only):
+                if x[a] > domain_upper[a]:
+                    x[a] = domain_upper[a]
+                    if v[a] > 0.0:
+                        v[a] = -restitution * v[a]
+        out = Moved()
+        out.x = x
+        out.v = v
+        return out
+
+    return project
+
+
 @functools.cache
 def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
     """Step 1 of Velocity Verlet, and what follows it on the way, in one pass.
@@ -59,20 +100,9 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
                 v_move = v + state.xsph_velocity[i]
             x = x + v_move * dt + state.accelerations[i] * (0.5 * dt * dt)
             if wp.static(with_walls):
-                for a in range(3):
-                    if wp.static(floor_only):
-                        if a != 1:
-                            continue
-                    if x[a] < domain_lower[a]:
-                        x[a] = domain_lower[a]
-                        if v[a] < 0.0:
-                            v[a] = -restitution * v[a]
-                    if wp.static(not floor_only):
-                        if x[a] > domain_upper[a]:
-                            x[a] = domain_upper[a]
-                            if v[a] > 0.0:
-                                v[a] = -restitution * v[a]
-                state.velocities[i] = v
+                moved = wp.static(wall_projection(floor_only))(x, v, domain_lower, domain_upper, restitution)
+                x = moved.x
+                state.velocities[i] = moved.v
             state.positions[i] = x
         assign_cell(grid, i, x, cell_keys_out, cell_ranks_out, cell_counts)
 

@@ -180,6 +180,45 @@ class FluidConfig:
     clamp_negative_pressure: bool = param(
         True, "Clamp p ≥ 0 against tensile instability (particle clumping at free surfaces)."
     )
+    solver: Literal["wcsph", "dfsph"] = param(
+        "wcsph",
+        'Pressure solver: "wcsph", weakly compressible SPH with the equation of state `eos` and a '
+        'step bound by the sound speed; "dfsph", divergence-free SPH (Bender & Koschier 2017), '
+        "an incompressible solver whose step is bound by CFL, viscosity and forces only (no "
+        "acoustic limit; `eos`, `sound_speed`, `stiffness` and `artificial_viscosity` then unused).",
+    )
+    density_error: float = param(
+        0.001,
+        'DFSPH (`solver = "dfsph"`): the constant-density solve iterates until the average '
+        "predicted compression mean(max(ρ*/ρ0 - 1, 0)) is at most this (0.001: 0.1%).",
+        "",
+        gt=0,
+        le=0.5,
+    )
+    divergence_error: float = param(
+        0.001,
+        'DFSPH: the divergence-free solve iterates until the average density change over one '
+        "step, mean(max(Dρ/Dt, 0)) Δt/ρ0, is at most this (the paper's 0.1% scaled by the step).",
+        "",
+        gt=0,
+        le=0.5,
+    )
+    max_density_iterations: int = param(
+        100,
+        "DFSPH: most Jacobi iterations of the constant-density solve per step (a frame that hits "
+        "it is logged with a warning).",
+        "",
+        ge=1,
+        le=10000,
+    )
+    max_divergence_iterations: int = param(
+        100,
+        "DFSPH: most Jacobi iterations of the divergence-free solve per step (warned like "
+        "`max_density_iterations`).",
+        "",
+        ge=1,
+        le=10000,
+    )
     block: list[FluidBlock] = param(
         doc="Regions filled with fluid at the start (`[[fluid.block]]` tables).", factory=list
     )

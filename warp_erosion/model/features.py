@@ -33,12 +33,24 @@ class Features:
     clamp_negative_pressure: bool
     adaptive: bool
     """``[simulation].time_step = "auto"``: dt chosen anew each frame."""
+    solver: str = "wcsph"
+    """``[fluid].solver``: "wcsph" (the EOS passes) or "dfsph" (the divergence-free passes)."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
     @property
     def has_walls(self) -> bool:
         return self.walls != "none"
+
+    @property
+    def wcsph(self) -> bool:
+        """The weakly compressible solver's passes run (equation of state, Verlet)."""
+        return self.solver == "wcsph"
+
+    @property
+    def dfsph(self) -> bool:
+        """The divergence-free solver's passes run (passes/dfsph.py)."""
+        return self.solver == "dfsph"
 
     @classmethod
     def of(cls, scene) -> Features:
@@ -49,12 +61,14 @@ class Features:
             solids=solids,
             erosion=any(obj.erodible for obj in scene.solids),
             viscosity=fluid.viscosity > 0.0 or solids,
-            artificial_viscosity=fluid.artificial_viscosity > 0.0,
+            # Monaghan's term damps acoustic noise: DFSPH has no sound speed, and none of it.
+            artificial_viscosity=fluid.artificial_viscosity > 0.0 and fluid.solver == "wcsph",
             surface_tension=fluid.surface_tension > 0.0,
             xsph=fluid.xsph > 0.0,
             walls=cfg.domain.walls,
             eos=fluid.eos,
             clamp_negative_pressure=fluid.clamp_negative_pressure,
             adaptive=cfg.simulation.time_step == "auto",
+            solver=fluid.solver,
             config=cfg,
         )

@@ -10,11 +10,20 @@ from ..kernels import fields as k_fields
 from .registry import PassSpec
 
 
-def _reorder_buffers(ws) -> dict:
+def _reordered(ws) -> dict:
+    """The arrays the reorder gathers: every persistent field, and the workspace's carried arrays."""
     state = ws.state
+    return {name: getattr(state, name) for name in state.PERSISTENT} | {
+        f"carried.{name}": array for name, array in ws.carried.items()
+    }
+
+
+def reorder_buffers(ws) -> dict:
+    """The reorder's gather targets, made on first use: a pass that adds a carried array calls
+    it in its ``prepare`` so that no buffer is made inside a captured graph."""
     return {
-        name: ws.scratch_array(f"reorder.{name}", getattr(state, name).shape, getattr(state, name).dtype)
-        for name in state.PERSISTENT
+        name: ws.scratch_array(f"reorder.{name}", array.shape, array.dtype)
+        for name, array in _reordered(ws).items()
     }
 
 
@@ -59,10 +68,10 @@ def fluid_in_solids(ws) -> int | None:
 def _reorder(ws) -> None:
     """Gather every persistent field into the neighbour grid's cell order, and copy it back into
     the same arrays (so captured graphs stay valid); the grid is rebuilt by the next pass."""
-    state, order = ws.state, ws.neighbours.order
+    order, arrays = ws.neighbours.order, _reordered(ws)
     with ws.counted("reorder"):
-        for name, sorted_copy in _reorder_buffers(ws).items():
-            array = getattr(state, name)
+        for name, sorted_copy in reorder_buffers(ws).items():
+            array = arrays[name]
             wp.launch(k_fields.gather_field, ws.particle_count, [order, array, sorted_copy], device=ws.device)
             wp.copy(array, sorted_copy)
 
@@ -109,7 +118,7 @@ REORDER = PassSpec(
     ),
     _reorder,
     why_not=lambda sim: "Simulation.reorder = False",
-    prepare=_reorder_buffers,
+    prepare=reorder_buffers,
 )
 
 

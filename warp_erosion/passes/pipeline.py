@@ -8,8 +8,14 @@
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
                  fluid_in_solids
     check        stability_check
+
+The WCSPH passes (integrate_positions, density_pressure, fluid_forces, integrate_velocities)
+run with ``[fluid] solver = "wcsph"``; with "dfsph" the DFSPH passes (dfsph.py) run instead:
+step: xsph, dfsph_advect (walls fused), neighbour_grid, gather, dfsph_density,
+dfsph_divergence, dfsph_forces, surface_tension, dfsph_pressure, erosion.
 """
 
+from .dfsph import DFSPH_ADVECT, DFSPH_DENSITY, DFSPH_DIVERGENCE, DFSPH_FORCES, DFSPH_PRESSURE
 from .erosion import DETACH, EROSION, EROSION_FLUSH, EXPOSURE
 from .frame import FLUID_IN_SOLIDS, REORDER, STABILITY_CHECK
 from .sph import (
@@ -29,6 +35,7 @@ PIPELINE = (
     REORDER,
     XSPH,
     INTEGRATE_POSITIONS,
+    DFSPH_ADVECT,
     WALLS,
     NEIGHBOUR_GRID,
     EROSION_FLUSH,
@@ -36,8 +43,12 @@ PIPELINE = (
     BOUNDARY_VOLUME,
     GATHER,
     DENSITY_PRESSURE,
+    DFSPH_DENSITY,
+    DFSPH_DIVERGENCE,
     FLUID_FORCES,
+    DFSPH_FORCES,
     SURFACE_TENSION,
+    DFSPH_PRESSURE,
     INTEGRATE_VELOCITIES,
     EROSION,
     EXPOSURE,

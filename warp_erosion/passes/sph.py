@@ -13,6 +13,14 @@ def _always(features) -> bool:
     return True
 
 
+def _wcsph(features) -> bool:
+    return features.wcsph
+
+
+def _not_wcsph(sim) -> str:
+    return f'[fluid].solver = "{sim.config.fluid.solver}"'
+
+
 def _neighbour_grid(ws) -> None:
     with ws.counted("neighbour_grid"):
         if ws.stage == "step":  # the position kernel has assigned the cells
@@ -37,7 +45,8 @@ def _integrate_positions(ws) -> None:
 
 
 def _gather(ws) -> None:
-    dt = ws.dt if ws.stage == "step" else 0.0  # predicted velocities within a step only
+    # Predicted velocities within a WCSPH step only (DFSPH's solves start from v itself).
+    dt = ws.dt if ws.stage == "step" and ws.features.wcsph else 0.0
     ws.launch("gather", k_density.gather_sorted_particles, [ws.grid, dt, ws.state.struct, ws.packed])
 
 
@@ -112,7 +121,6 @@ def _density_reason(sim) -> str:
     )
 
 
-
 NEIGHBOUR_GRID = PassSpec(
     "neighbour_grid",
     ("setup", "frame start", "step"),
@@ -138,9 +146,10 @@ INTEGRATE_POSITIONS = PassSpec(
     "integrate_positions",
     ("step",),
     "integrate_positions",
-    _always,
+    _wcsph,
     lambda sim: f"Velocity Verlet: x' = x + v dt + a dt²/2; {_dt_reason(sim)}",
     _integrate_positions,
+    why_not=_not_wcsph,
 )
 
 
@@ -156,7 +165,7 @@ WALLS = PassSpec(
     ),
     None,
     why_not=lambda sim: '[domain].walls = "none": no ghosts, no projection compiled in',
-    fused_into=lambda f: "integrate_positions",
+    fused_into=lambda f: "integrate_positions" if f.wcsph else "dfsph_advect",
 )
 
 
@@ -172,12 +181,24 @@ GATHER = PassSpec(
 
 DENSITY_PRESSURE = PassSpec(
     "density_pressure",
-    ("setup", "step", ("frame end", "detached")), "compute_density_pressure", _always, _density_reason, _density_pressure)
+    ("setup", "step", ("frame end", "detached")),
+    "compute_density_pressure",
+    _wcsph,
+    _density_reason,
+    _density_pressure,
+    why_not=_not_wcsph,
+)
 
 
 FLUID_FORCES = PassSpec(
     "fluid_forces",
-    ("setup", "step"), "compute_fluid_forces", _always, _forces_reason, _fluid_forces)
+    ("setup", "step"),
+    "compute_fluid_forces",
+    _wcsph,
+    _forces_reason,
+    _fluid_forces,
+    why_not=_not_wcsph,
+)
 
 
 SURFACE_TENSION = PassSpec(
@@ -196,11 +217,18 @@ INTEGRATE_VELOCITIES = PassSpec(
     "integrate_velocities",
     ("step",),
     "integrate_velocities",
-    _always,
-    lambda sim: "Velocity Verlet: v' = v + (a + a') dt/2"
-    + (", in the force kernel (nothing adds to a' after it)" if verlet_in_force_kernel(sim.features) else ""),
+    _wcsph,
+    lambda sim: (
+        "Velocity Verlet: v' = v + (a + a') dt/2"
+        + (
+            ", in the force kernel (nothing adds to a' after it)"
+            if verlet_in_force_kernel(sim.features)
+            else ""
+        )
+    ),
     _integrate_velocities,
     fused_into=lambda f: "compute_fluid_forces" if verlet_in_force_kernel(f) else None,
+    why_not=_not_wcsph,
 )
 
 

@@ -64,6 +64,9 @@ class Workspace:
         self.pass_seconds: Counter[str] | None = None  # set while profiling
         self.scratch: dict[str, wp.array] = {}
         """Device buffers the passes own, made on first use (:meth:`scratch_array`)."""
+        self.carried: dict[str, wp.array] = {}
+        """Per-particle arrays a pass carries from step to step besides the persistent fields
+        (:meth:`carried_array`): reordered with them and saved in checkpoints."""
 
     def scratch_array(self, name: str, shape, dtype, *, host: bool = False) -> wp.array:
         """A zeroed buffer kept for the workspace's life under ``name`` (pinned on the host
@@ -76,6 +79,13 @@ class Workspace:
             else:
                 self.scratch[name] = wp.zeros(shape, dtype=dtype, device=self.device)
         return self.scratch[name]
+
+    def carried_array(self, name: str, shape, dtype) -> wp.array:
+        """A zeroed per-particle array kept under ``name`` in :attr:`carried` (made on first use,
+        before anything is captured: a pass's ``prepare``)."""
+        if name not in self.carried:
+            self.carried[name] = wp.zeros(shape, dtype=dtype, device=self.device)
+        return self.carried[name]
 
     def launch(self, name: str, kernel, inputs: list, dim: int | None = None, block_dim: int = 0) -> None:
         """Launch ``kernel`` for pass ``name`` over ``dim`` threads (default: one per particle);

@@ -28,11 +28,16 @@ def fingerprint(config) -> str:
     return hashlib.sha256(repr(config).encode()).hexdigest()[:16]
 
 
+def _carried(sim) -> dict[str, np.ndarray]:
+    """The arrays passes carry from step to step (the workspace's ``carried``), by checkpoint key."""
+    return {f"carried.{name}": array.numpy() for name, array in sim.workspace.carried.items()}
+
+
 def state_digest(sim) -> str:
-    """SHA-256 (hex) of every persistent particle field and the time loop's counters: equal
-    digests mean the same state, bit for bit."""
+    """SHA-256 (hex) of every persistent particle field (and carried array) and the time loop's
+    counters: equal digests mean the same state, bit for bit."""
     h = hashlib.sha256()
-    state = sim.state.numpy(ARRAYS)
+    state = sim.state.numpy(ARRAYS) | _carried(sim)
     for name in sorted(state):
         h.update(name.encode())
         h.update(np.ascontiguousarray(state[name]).tobytes())
@@ -41,7 +46,7 @@ def state_digest(sim) -> str:
 
 
 def capture(sim) -> dict[str, np.ndarray]:
-    data = sim.state.numpy(ARRAYS)
+    data = sim.state.numpy(ARRAYS) | _carried(sim)
     for name in SCALARS:
         data[name] = np.asarray(getattr(sim, name))
     data["warned_limits"] = np.asarray(sorted(sim.warned_limits), dtype=str)
@@ -57,7 +62,8 @@ def apply(sim, data) -> None:
             "--resume: the checkpoint was written for a different scene "
             "configuration; run without --resume to start over"
         )
-    missing = [k for k in (*ARRAYS, *SCALARS, "warned_limits") if k not in data]
+    carried = {f"carried.{name}": array for name, array in sim.workspace.carried.items()}
+    missing = [k for k in (*ARRAYS, *carried, *SCALARS, "warned_limits") if k not in data]
     if missing:
         raise SceneError(f"--resume: the checkpoint lacks {', '.join(missing)}; run without --resume")
     for name in ARRAYS:
@@ -67,6 +73,13 @@ def apply(sim, data) -> None:
         if values.shape != expected:
             raise SceneError(
                 f"--resume: checkpoint field {name} has shape {values.shape}, the scene needs {expected}"
+            )
+        target.assign(values)
+    for key, target in carried.items():
+        values = np.asarray(data[key])
+        if values.shape != target.shape:
+            raise SceneError(
+                f"--resume: checkpoint field {key} has shape {values.shape}, the scene needs {target.shape}"
             )
         target.assign(values)
     for name in SCALARS:

@@ -24,6 +24,7 @@ from ..model import FLUID, SOLID, ParticleState
 from ..model.features import Features
 from ..model.model import build_model
 from ..passes import Pass, Workspace, default_list_capacity, plan, registry, stage_passes
+from ..passes.dfsph import report_frame
 from ..passes.frame import check_results, fluid_in_solids
 from ..scene import Scene
 from . import checkpoint as _checkpoint
@@ -147,7 +148,12 @@ class Simulation:
         self.reorder = True
         """Gather the particle arrays into cell order at the start of every frame."""
         self.use_graph = self.device.is_cuda and wp.is_mempool_enabled(self.device)
-        """Replay each frame's steps (and its reordering) as captured CUDA graphs (CUDA only)."""
+        """Replay each frame's steps (and its reordering) as captured CUDA graphs (CUDA only;
+        DFSPH's solves need conditional graph nodes, CUDA 12.4+)."""
+        if features.dfsph and self.use_graph and not wp.is_conditional_graph_supported():
+            self.use_graph = False
+        self.solver_stats: dict | None = None
+        """DFSPH: iterations and residuals of the last frame's solves (passes.dfsph.read_stats)."""
         self._graphs: dict[tuple, tuple] = {}
         self._stage_passes: dict[tuple, tuple] = {}  # each stage's passes, read from the registry once
         self._erosion_pending = 0
@@ -305,6 +311,8 @@ class Simulation:
         self.time = self.frame * self.frame_dt  # no drift from summing dt
         self._frame_end()
         self.check_stability()
+        if self.features.dfsph and self.particle_count:
+            report_frame(self)
 
     def run(
         self,
@@ -404,6 +412,7 @@ class Simulation:
             viscosity=fluid.viscosity,
             rest_density=fluid.rest_density,
             surface_tension=fluid.surface_tension,
+            solver=fluid.solver,
         )
         bound, limit_name = self.limits.bound(sim.cfl)
         self.dt_bound, self.dt_limit = bound, limit_name

@@ -55,6 +55,13 @@ VISCOUS_STEP_FACTOR = 1.0 / 30.0
 """``dt ≤ VISCOUS_STEP_FACTOR × h²/ν``: the Gershgorin bound of the viscous operator, halved by
 the predicted-velocity Verlet step (derivation and measured margin in the module docstring)."""
 
+DFSPH_VISCOUS_STEP_FACTOR = 1.0 / 15.0
+"""The same bound for DFSPH, whose viscosity is a forward-Euler update ``v* = v + Δt a_v(v)``
+(eigenvalue ``1 − λΔt``, stable for ``Δt ≤ 2/λ_max``): twice the Verlet step's, ``h²/(15 ν)``."""
+
+SOLVERS = ("wcsph", "dfsph")
+"""The pressure solvers (``[fluid].solver``), WCSPH first (the default)."""
+
 
 @dataclass(frozen=True)
 class StepLimits:
@@ -69,11 +76,18 @@ class StepLimits:
     step (:data:`VISCOUS_STEP_FACTOR`)."""
     surface_tension: float
     """``sqrt(ρ0 h³ / (2π σ))``: capillary-wave limit."""
+    advective: float = math.inf
+    """``h / v_max`` (times CFL): the CFL limit of an incompressible solver (DFSPH), which has
+    no sound speed; a particle moves at most ``cfl × h`` in a step."""
+    solver: str = "wcsph"
+    """"wcsph": the acoustic limit holds; "dfsph": the advective one instead."""
 
     def bound(self, cfl: float) -> tuple[float, str]:
-        """The stable step ``cfl × acoustic`` or the tightest other limit, with its name."""
+        """The stable step ``cfl × acoustic`` (WCSPH; ``cfl × advective`` for DFSPH) or the
+        tightest other limit, with its name."""
+        first = ("acoustic", self.acoustic) if self.solver == "wcsph" else ("cfl", self.advective)
         terms = {
-            "acoustic": cfl * self.acoustic,
+            first[0]: cfl * first[1],
             "force": self.force,
             "viscous": self.viscous,
             "surface_tension": self.surface_tension,
@@ -96,17 +110,21 @@ def step_limits(
     viscosity: float,
     rest_density: float,
     surface_tension: float,
+    solver: str = "wcsph",
 ) -> StepLimits:
     h = smoothing_length
     inf = math.inf
     nu = viscosity / rest_density
+    viscous_factor = VISCOUS_STEP_FACTOR if solver == "wcsph" else DFSPH_VISCOUS_STEP_FACTOR
     return StepLimits(
         acoustic=h / (sound_speed + max_speed),
         force=0.25 * math.sqrt(h / max_acceleration) if max_acceleration > 0 else inf,
-        viscous=VISCOUS_STEP_FACTOR * h * h / nu if nu > 0 else inf,
+        viscous=viscous_factor * h * h / nu if nu > 0 else inf,
         surface_tension=(
             math.sqrt(rest_density * h**3 / (2 * math.pi * surface_tension)) if surface_tension > 0 else inf
         ),
+        advective=h / max_speed if max_speed > 0 else inf,
+        solver=solver,
     )
 
 

@@ -35,6 +35,7 @@ def run_dam_break(
     device: str = "cpu",
     t_end: float = 3.4,
     reference: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    solver: str = "wcsph",
 ) -> dict:
     """One dam-break run up to dimensionless time ``t_end``, its front errors and wall time.
 
@@ -42,7 +43,7 @@ def run_dam_break(
     kernel compile. A blow-up ends the run; its row carries the message and NaN errors.
     """
     reference = load_martin_moyce() if reference is None else reference
-    scene = dam_break_scene(spacing, cfl, eos)
+    scene = dam_break_scene(spacing, cfl, eos, solver=solver)
     sim = study_simulation(scene, device)
     cfg = sim.config
     block = cfg.fluid.block[0]
@@ -56,6 +57,7 @@ def run_dam_break(
     x0 = sim.positions()
     t_sim, z_front, z_max = [0.0], [surge_front(x0, s, floor, back) / a], [float(x0[:, 0].max() - back) / a]
     dts, status = [sim.dt], "ok"
+    compression, solves = [], []
     sync_device(device)
     start = time.perf_counter()
     try:
@@ -66,6 +68,9 @@ def run_dam_break(
             z_front.append(surge_front(x, s, floor, back) / a)
             z_max.append(float(x[:, 0].max() - back) / a)
             dts.append(sim.dt)
+            compression.append(compression_errors(sim))
+            if sim.solver_stats:
+                solves.append(sim.solver_stats)
     except SimulationBlowUp as exc:
         status = f"blew up at step {exc.step}"
     sync_device(device)
@@ -78,7 +83,8 @@ def run_dam_break(
         errors_max = {k: (math.nan if k != "points" else v) for k, v in errors_max.items()}
     return {
         "case": "dam_break",
-        "eos": eos,
+        "solver": solver,
+        "eos": eos if solver == "wcsph" else "-",
         "spacing": s,
         "cfl": cfg.simulation.cfl,
         "particles": sim.particle_count,
@@ -95,10 +101,34 @@ def run_dam_break(
         "points": errors["points"],
         "mae_max_x": errors_max["mae"],
         "z_limit": z_limit,
+        "density_mean": max((c[0] for c in compression), default=math.nan),
+        "density_max": max((c[1] for c in compression), default=math.nan),
+        **solve_summary(solves),
         "status": status,
         "T": t_arr.tolist(),
         "Z": z_front,
     }
+
+
+def compression_errors(sim: Simulation) -> tuple[float, float]:
+    """(mean, max) over the fluid of the compression max(ρ/ρ0 - 1, 0): the density error an
+    incompressible solver bounds (a free surface's truncated kernel reads ρ < ρ0 by itself)."""
+    rho = sim.density().astype(np.float64) / sim.config.fluid.rest_density
+    if rho.size == 0:
+        return 0.0, 0.0
+    excess = np.maximum(rho - 1.0, 0.0)
+    return float(excess.mean()), float(excess.max())
+
+
+def solve_summary(frames: list[dict]) -> dict[str, float]:
+    """DFSPH iterations per step over a run's frames (mean of the frames' means, and the most),
+    each solve; NaN for a WCSPH run."""
+    out = {}
+    for name in ("density", "divergence"):
+        means = [f[name]["iterations"] for f in frames]
+        out[f"{name}_iterations"] = float(np.mean(means)) if means else math.nan
+        out[f"{name}_iterations_max"] = max((f[name]["max_iterations"] for f in frames), default=math.nan)
+    return out
 
 
 def _top_layer_height(y: np.ndarray, count: int, spacing: float) -> float:
@@ -117,6 +147,7 @@ def run_hydrostatic(
     free_time: float = 0.6,
     height: float = 0.3,
     sound_speed: float = 25.0,
+    solver: str = "wcsph",
 ) -> dict:
     """A hydrostatic column: relax, run free, then measure against p = ρ0 g (H - y).
 
@@ -133,9 +164,10 @@ def run_hydrostatic(
     pressures with H the settled surface height (mean over snapshots); ``profile_error`` the
     same for layer means (one spacing thick); ``density_error`` max |ρ/ρ0 - 1| (max over
     snapshots); ``height_drift`` (H - H0)/H0 at the end, the volume drift (the box fixes the
-    cross-section); ``v_max`` the largest speed seen in the snapshots.
+    cross-section); ``v_max`` the largest speed seen in the snapshots; ``density_mean`` the mean
+    |ρ/ρ0 - 1| over the interior (mean over snapshots).
     """
-    scene = hydrostatic_scene(spacing, cfl, eos, height=height, sound_speed=sound_speed)
+    scene = hydrostatic_scene(spacing, cfl, eos, height=height, sound_speed=sound_speed, solver=solver)
     sim = study_simulation(scene, device)
     cfg = sim.config
     x0 = sim.positions()
@@ -145,13 +177,15 @@ def run_hydrostatic(
     free_frames = round(free_time * cfg.simulation.fps)
     every = max(1, round(HYDROSTATIC_SNAPSHOT_INTERVAL * cfg.simulation.fps))
     status = "ok"
-    dts, snapshots = [], []
+    dts, snapshots, solves = [], [], []
     sync_device(device)
     start = time.perf_counter()
     try:
         for frame in range(relax_frames + free_frames):
             sim.advance_frame()
             dts.append(sim.dt)
+            if sim.solver_stats and frame >= relax_frames:
+                solves.append(sim.solver_stats)
             if frame < relax_frames:
                 v = sim.state.velocities.numpy()
                 v *= math.exp(-sim.frame_dt / RELAX_TIME_CONSTANT)
@@ -167,7 +201,8 @@ def run_hydrostatic(
     wall = time.perf_counter() - start
     row = {
         "case": "hydrostatic",
-        "eos": eos,
+        "solver": solver,
+        "eos": eos if solver == "wcsph" else "-",
         "spacing": spacing,
         "cfl": cfg.simulation.cfl,
         "particles": sim.particle_count,
@@ -178,8 +213,17 @@ def run_hydrostatic(
         "wall_s": wall,
         "status": status,
         "snapshots": len(snapshots),
+        **solve_summary(solves),
     }
-    keys = ("error", "profile_error", "pressure_ratio", "density_error", "height_drift", "v_max")
+    keys = (
+        "error",
+        "profile_error",
+        "pressure_ratio",
+        "density_error",
+        "density_mean",
+        "height_drift",
+        "v_max",
+    )
     if status != "ok" or not snapshots:
         return row | dict.fromkeys(keys, math.nan)
     table = {k: np.array([snap[k] for snap in snapshots]) for k in keys}
@@ -188,6 +232,7 @@ def run_hydrostatic(
         "profile_error": float(table["profile_error"].mean()),
         "pressure_ratio": float(table["pressure_ratio"].mean()),
         "density_error": float(table["density_error"].max()),
+        "density_mean": float(table["density_mean"].mean()),
         "height_drift": float(table["height_drift"][-1] / h0 - 1.0),
         "v_max": float(table["v_max"].max()),
     }
@@ -210,6 +255,7 @@ def _hydrostatic_errors(sim: Simulation, top_count: int, spacing: float) -> dict
         "profile_error": float(np.linalg.norm(means[:, 0] - means[:, 1]) / np.linalg.norm(means[:, 1])),
         "pressure_ratio": float(pi.sum() / ri.sum()),
         "density_error": float(np.max(np.abs(rho[interior] / rho0 - 1.0))),
+        "density_mean": float(np.mean(np.abs(rho[interior] / rho0 - 1.0))),
         "height_drift": surface,
         "v_max": float(np.linalg.norm(sim.velocities(), axis=1).max()),
     }
@@ -308,7 +354,11 @@ def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callab
     for method, counts in (("random", plan.sample_counts), ("blue_noise", plan.blue_noise_counts)):
         for count in counts:
             cases.append(
-                ("sampling", f"sampling    {method:10s} N {count:<9d}", functools.partial(run_sampling, count, method))
+                (
+                    "sampling",
+                    f"sampling    {method:10s} N {count:<9d}",
+                    functools.partial(run_sampling, count, method),
+                )
             )
     return cases
 

@@ -59,8 +59,10 @@ def dam_break_scene(
     eos: str = "tait",
     *,
     time_step: float | str | None = None,
+    solver: str = "wcsph",
 ) -> dict:
-    """scenes/dam_break.toml with the given overrides, output at :data:`FRONT_FPS`.
+    """scenes/dam_break.toml with the given overrides, output at :data:`FRONT_FPS`, run by
+    ``solver`` ("wcsph", or "dfsph", which ignores the EOS).
 
     The column and the tank depth are rounded to whole lattice layers of the spacing, so that
     the column keeps its 1 : 2 shape and fills the depth at every spacing (at 0.014 m the
@@ -80,7 +82,12 @@ def dam_break_scene(
     size[2] = depth
     block_upper = [lo + d for lo, d in zip(lower, size, strict=True)]
     domain_upper = [*data["domain"]["upper"][:2], data["domain"]["lower"][2] + depth]
-    fluid: dict[str, Any] = {"eos": eos, "spacing": s, "block": [block | {"upper": block_upper}]}
+    fluid: dict[str, Any] = {
+        "eos": eos,
+        "spacing": s,
+        "block": [block | {"upper": block_upper}],
+        "solver": solver,
+    }
     if eos == "ideal_gas":
         fluid["stiffness"] = float(data["fluid"].get("sound_speed", 20.0)) ** 2
     simulation: dict[str, Any] = {"fps": FRONT_FPS}
@@ -100,10 +107,11 @@ def hydrostatic_scene(
     height: float = 0.3,
     depth: float = 0.06,
     sound_speed: float = 25.0,
+    solver: str = "wcsph",
 ) -> dict:
     """A column ``width × height × depth`` [m] (each rounded to whole lattice layers) filling
     the bottom of a closed box 1.3 × as tall, water-like (μ = 0.01 Pa·s as the dam break),
-    Tait with c or ideal gas with k = c²."""
+    Tait with c or ideal gas with k = c² (or ``solver = "dfsph"``, incompressible)."""
     width, height, depth = (_whole_layers(v, spacing) for v in (width, height, depth))
     return {
         "name": "hydrostatic_column",
@@ -118,6 +126,7 @@ def hydrostatic_scene(
             "spacing": spacing,
             "viscosity": 0.01,
             "eos": eos,
+            "solver": solver,
             "sound_speed": sound_speed,
             "stiffness": sound_speed**2,
             "block": [{"shape": "box", "lower": [0.0, 0.0, 0.0], "upper": [width, height, depth]}],

@@ -1,0 +1,548 @@
+"""Divergence-free SPH (Bender & Koschier 2015, 2017): the kernels of its two pressure solves.
+
+Units are relative: θ_i = ρ_i/ρ0, a neighbour's volume V_j = m_j/ρ0 (a solid sample's Akinci
+V_b = Ψ_b/ρ0). A step (passes/dfsph.py) is
+
+1. ``x += v Δt`` (:func:`advect_kernel`), the neighbour grid, the packed gather;
+2. θ_i and the factor α_i (:func:`density_factor_kernel`, 2017 eq. 11; kernels below);
+3. the divergence-free solve: Jacobi iterations on v until mean(max(Dθ/Dt, 0)) Δt ≤ η_v;
+4. non-pressure accelerations (the WCSPH force kernel with the pressure terms at zero), ``v* = v + a Δt``;
+5. the constant-density solve: Jacobi iterations on v* until mean(max(θ*_i − 1, 0)) ≤ η,
+   θ*_i = θ_i + Δt Dθ_i/Dt (2017 eq. 9).
+
+One Jacobi iteration of either solve is two neighbour loops: :func:`predict_kernel` computes the
+source s_i (θ*_i − 1, or Δt Dθ_i/Dt, clamped at 0 as the paper does, so that the solve only
+pushes) and the stiffness ``κ_i = s_i α_i / Δt²`` (2017 eqs. 12, 15), and sums the residual;
+:func:`update_kernel` applies ``v_i -= Δt Σ_j V_j (κ_i + κ_j) ∇W_ij`` (fluid neighbours and their
+wall images, eq. 13) and ``v_i -= Δt Σ_b V_b κ_i ∇W_ib`` (solid samples: the pressure mirrored
+onto the boundary, Akinci 2012 as in the paper's §4.3). κ has units m²/s²; p = ρ0 κ.
+
+**Kernels.** θ_i is the poly6 sum of the WCSPH solver (so that the density error means the same
+for both solvers); the solves' rate Dθ/Dt and pressure acceleration both use ∇W_spiky, as the
+WCSPH force does. One gradient for both makes the solve's matrix ``D G`` symmetric positive
+semi-definite (``D`` the divergence, ``G = Dᵀ`` the gradient), which Jacobi needs. Measured on a
+hydrostatic column (spacing 0.01 m, CPU): the exact rate of the poly6 density (∇W_poly6) with the
+spiky pressure kept the column boiling at 1.2 m/s; ∇W_poly6 for both blew up (its gradient
+vanishes at r → 0 and lets particles clump); spiky for both settled (0.26 m/s after 0.1 s).
+A κ_i alone changes θ*_i by −Δt² κ_i a_ii with ``a_ii = |g_i|² + Σ_j V_i V_j |∇W_ij|²``,
+``g_i = Σ_j V_j ∇W_ij`` over every neighbour (fluid, wall images, solids), the second sum over
+fluid neighbours and their images; α_i = 1/a_ii (0 where a_ii vanishes: a lone particle).
+
+**Warm start** (2017 §4.1): each solve starts by applying ω κ of the previous step
+(:data:`WARM_START`); the applied total is stored (the density solve's as ``pressure = ρ0 κ``),
+so that a resting fluid needs few iterations. The residual test runs on the device
+(:func:`check_kernel` sets the condition of ``wp.capture_while``), so a CUDA graph holds the
+whole solve; per-frame statistics stay on the device until the frame ends.
+"""
+
+import functools
+
+import warp as wp
+
+from .boundary import near_wall_mask, near_wall_planes, reflect_velocity, wall_image_loop, wall_mode
+from .fields import State
+from .integrate import wall_projection
+from .model import Model, Packed
+from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, assign_cell, listed_loop, slot_loop
+from .phase import FLUID, SOLID
+from .smoothing import grad_w_spiky, w_poly6
+
+wp.set_module_options({"enable_backward": False})
+
+WARM_START = wp.constant(0.5)
+"""ω: the fraction of the previous step's applied stiffness each solve starts with (Bender &
+Koschier's implementation in SPlisHSPlasH halves it too: the clamped sources only push, so the
+warm start must decay where the fluid no longer needs it)."""
+
+DENSITY, DIVERGENCE = 0, 1
+"""The two solves (index of their counters and statistics)."""
+
+STATS_STRIDE = 8
+"""Statistics per solve in :attr:`Solve.stats`: [0] iterations summed over the frame's steps,
+[1] most in one step, [2] solves, [3] solves that hit the iteration cap, [4] the last solve's
+final residual, [5] the largest final residual, [6] final residuals summed."""
+
+
+@wp.struct
+class Solve:
+    """The scratch of both solves, in slot order, and their device-side counters."""
+
+    factor: wp.array(dtype=float)
+    """α_i = 1/a_ii [m²] (0 for non-fluid slots)."""
+    theta: wp.array(dtype=float)
+    """θ_i = ρ_i/ρ0."""
+    kappa_sum: wp.array(dtype=float)
+    """κ applied so far in this solve [m²/s²] (the next step's warm start)."""
+    residual: wp.array(dtype=float)
+    """[2 m]: Σ s_i and the fluid count of the last prediction of solve m."""
+    predictions: wp.array(dtype=wp.int32)
+    """[m]: predictions made in the current solve m (iterations + 1)."""
+    condition: wp.array(dtype=wp.int32)
+    """[0]: 1 while the running solve iterates (``wp.capture_while``)."""
+    stats: wp.array(dtype=float)
+    """Per-frame statistics, :data:`STATS_STRIDE` per solve."""
+
+
+@functools.cache
+def advect_kernel(with_xsph: bool, walls: str = "none"):
+    """``x += (v + v_xsph) Δt`` of fluid particles (DFSPH's position update, symplectic Euler),
+    the wall projection of the WCSPH position kernel, and every particle's grid cell."""
+    with_walls, floor_only = wall_mode(walls)
+
+    @wp.kernel(module="unique")
+    def dfsph_advect(
+        model: Model,
+        grid: CellGrid,
+        dt: float,
+        state: State,
+        cell_keys_out: wp.array(dtype=wp.int32),
+        cell_ranks_out: wp.array(dtype=wp.int32),
+        cell_counts: wp.array(dtype=wp.int32),
+    ):
+        i = wp.tid()
+        x = state.positions[i]
+        if state.phase[i] == FLUID:
+            v = state.velocities[i]
+            v_move = v
+            if wp.static(with_xsph):
+                v_move = v + state.xsph_velocity[i]
+            x = x + v_move * dt
+            if wp.static(with_walls):
+                moved = wp.static(wall_projection(floor_only))(
+                    x, v, model.lower, model.upper, model.restitution
+                )
+                x = moved.x
+                state.velocities[i] = moved.v
+            state.positions[i] = x
+        assign_cell(grid, i, x, cell_keys_out, cell_ranks_out, cell_counts)
+
+    return dfsph_advect
+
+
+@wp.struct
+class PairQuery:
+    """What the pair terms know of the fluid particle in slot ``slot``."""
+
+    x: wp.vec3
+    v: wp.vec3
+    slot: int
+    h: float
+    h2: float
+    inv_rest_density: float
+    volume: float
+    kappa: float
+    wall_mask: int
+    wall_loop_end: int
+    planes: wp.vec3
+    slots_total: int
+    capacity: int
+
+
+@wp.func
+def pair_query(model: Model, packed: Packed, k: int, floor_only: int, with_walls: bool) -> PairQuery:
+    p4 = packed.points[k]
+    m4 = packed.motion[k]
+    q = PairQuery()
+    q.x = wp.vec3(p4[0], p4[1], p4[2])
+    q.v = wp.vec3(m4[0], m4[1], m4[2])
+    q.slot = k
+    q.h = model.smoothing_length
+    q.h2 = q.h * q.h
+    q.inv_rest_density = 1.0 / model.rest_density
+    q.volume = p4[3] * q.inv_rest_density
+    q.kappa = 0.0
+    q.wall_mask = int(0)
+    q.planes = wp.vec3(0.0)
+    if with_walls:
+        q.wall_mask = near_wall_mask(q.x, model.lower, model.upper, q.h, floor_only)
+        q.planes = near_wall_planes(q.x, model.lower, model.upper, floor_only)
+    q.wall_loop_end = int(1)
+    if q.wall_mask != 0:
+        q.wall_loop_end = 8
+    q.slots_total = packed.points.shape[0]
+    q.capacity = packed.neighbours.shape[0] / q.slots_total
+    return q
+
+
+# --------------------------------------------------------------------------------------------------
+# Density and the factor α
+# --------------------------------------------------------------------------------------------------
+
+
+@wp.struct
+class FactorSum:
+    rho: float
+    grad: wp.vec3
+    self_sum: float
+    rate: float
+    count: int
+
+
+@wp.struct
+class Lender:
+    """A neighbour (or its image) in the factor sums: the mass it lends, whether it is fluid,
+    and its velocity (0 for a solid)."""
+
+    lent: float
+    fluid: int
+    v: wp.vec3
+
+
+@wp.func
+def add_factor(acc: FactorSum, q: PairQuery, r: wp.vec3, n: Lender) -> FactorSum:
+    """One neighbour (or image) at x_i − r: its mass in ρ, V_j ∇W_ij in the gradient sum, its
+    part of Dθ_i/Dt, and, fluid, V_i V_j |∇W_ij|² in the diagonal's second sum."""
+    out = acc
+    r2 = wp.dot(r, r)
+    if not (r2 < q.h2):
+        return out
+    out.rho = acc.rho + n.lent * w_poly6(r2, q.h)
+    vol = n.lent * q.inv_rest_density
+    grad = grad_w_spiky(r, q.h)
+    out.grad = acc.grad + vol * grad
+    out.rate = acc.rate + vol * wp.dot(q.v - n.v, grad)
+    if n.fluid == 1:
+        out.self_sum = acc.self_sum + q.volume * vol * wp.dot(grad, grad)
+    return out
+
+
+@wp.func
+def image_factor(n: Lender, q: PairQuery, image: wp.vec3, m: int, acc: FactorSum) -> FactorSum:
+    mirrored = n
+    mirrored.v = reflect_velocity(n.v, m)
+    return add_factor(acc, q, q.x - image, mirrored)
+
+
+@functools.cache
+def factor_term(with_walls: bool):
+    """The pair term of the density pass: ρ (the WCSPH density sum, images included), both
+    gradient sums and the diagonal's self sum, listing each neighbour for the solves."""
+
+    @wp.func
+    def term(packed: Packed, q: PairQuery, j: int, acc: FactorSum) -> FactorSum:
+        n4 = packed.points[j]
+        x_j = wp.vec3(n4[0], n4[1], n4[2])
+        r = q.x - x_j
+        if not (wp.dot(r, r) < q.h2):
+            return acc
+        out = acc
+        if acc.count < q.capacity:
+            packed.neighbours[acc.count * q.slots_total + q.slot] = j
+        out.count = acc.count + 1
+        m4 = packed.motion[j]
+        n = Lender()
+        n.lent = n4[3]
+        n.fluid = wp.where(int(m4[3]) == FLUID, 1, 0)
+        n.v = wp.vec3(0.0)
+        if n.fluid == 1:
+            n.v = wp.vec3(m4[0], m4[1], m4[2])
+        if j == q.slot:  # itself: its mass in ρ, no gradient
+            out.rho = out.rho + n.lent * w_poly6(0.0, q.h)
+        else:
+            out = add_factor(out, q, r, n)
+        if wp.static(with_walls):
+            out = wp.static(wall_image_loop(image_factor))(
+                x_j, q.wall_mask, q.planes, 1, q.wall_loop_end, n, q, out
+            )
+        return out
+
+    return term
+
+
+@functools.cache
+def density_factor_kernel(walls: str = "none"):
+    """θ_i, ρ_i (into the state), α_i and the neighbour lists (as the WCSPH density pass lists
+    them) of every fluid slot, and the divergence solve's first source max(Δt Dθ_i/Dt, 0) in
+    ``packed.terms`` = (source, ρ) (its warm start acts only where it is positive)."""
+    with_walls, floor_only_flag = wall_mode(walls)
+    floor_only = 1 if floor_only_flag else 0
+    loop = slot_loop(factor_term(with_walls))
+
+    @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
+    def dfsph_density_factor(
+        model: Model, grid: CellGrid, packed: Packed, dt: float, state: State, solve: Solve
+    ):
+        k = wp.tid()
+        if int(packed.motion[k][3]) != FLUID:
+            packed.terms[k] = wp.vec2(0.0)
+            packed.neighbour_count[k] = 0
+            solve.factor[k] = 0.0
+            solve.theta[k] = 0.0
+            return
+        q = pair_query(model, packed, k, floor_only, wp.static(with_walls))
+        acc = FactorSum()
+        acc = wp.static(loop)(grid, q.x, q.h, packed, q, acc)
+        diag = wp.dot(acc.grad, acc.grad) + acc.self_sum
+        factor = float(0.0)
+        if diag > 1.0e-6 / q.h2:
+            factor = 1.0 / diag
+        i = grid.order[k]
+        state.density[i] = acc.rho
+        source = wp.max(dt * acc.rate, 0.0)
+        if not wp.isfinite(source):
+            source = 0.0
+        packed.terms[k] = wp.vec2(source, acc.rho)
+        packed.neighbour_count[k] = acc.count
+        solve.factor[k] = factor
+        solve.theta[k] = acc.rho * q.inv_rest_density
+
+    return dfsph_density_factor
+
+
+# --------------------------------------------------------------------------------------------------
+# One Jacobi iteration: the prediction (source, κ, residual) and the velocity update
+# --------------------------------------------------------------------------------------------------
+
+
+@wp.struct
+class Mover:
+    """A fluid neighbour's velocity and volume, shared with its wall images."""
+
+    v: wp.vec3
+    volume: float
+    kappa: float
+
+
+@wp.func
+def image_divergence(n: Mover, q: PairQuery, image: wp.vec3, m: int, acc: float) -> float:
+    """A wall image moves with the reflected velocity (a solid's image, n.v = 0, stands still)."""
+    return acc + n.volume * wp.dot(q.v - reflect_velocity(n.v, m), grad_w_spiky(q.x - image, q.h))
+
+
+@functools.cache
+def divergence_term(with_walls: bool):
+    """Pair term of Dθ_i/Dt = Σ_j V_j (v_i − v_j)·∇W_ij (solids at rest; images reflected)."""
+
+    @wp.func
+    def term(packed: Packed, q: PairQuery, j: int, acc: float) -> float:
+        n4 = packed.points[j]
+        x_j = wp.vec3(n4[0], n4[1], n4[2])
+        r = q.x - x_j
+        if not (wp.dot(r, r) < q.h2):
+            return acc
+        m4 = packed.motion[j]
+        n = Mover()
+        n.volume = n4[3] * q.inv_rest_density
+        n.v = wp.vec3(0.0)
+        if int(m4[3]) == FLUID:
+            n.v = wp.vec3(m4[0], m4[1], m4[2])
+        out = acc + n.volume * wp.dot(q.v - n.v, grad_w_spiky(r, q.h))
+        if wp.static(with_walls):
+            out = wp.static(wall_image_loop(image_divergence))(
+                x_j, q.wall_mask, q.planes, 1, q.wall_loop_end, n, q, out
+            )
+        return out
+
+    return term
+
+
+@functools.cache
+def predict_kernel(walls: str, mode: int):
+    """The source s_i, κ_i = s_i α_i/Δt² and the residual sums of one Jacobi iteration.
+
+    ``mode`` :data:`DENSITY`: s_i = max(θ_i + Δt Dθ_i/Dt − 1, 0); :data:`DIVERGENCE`:
+    s_i = max(Δt Dθ_i/Dt, 0). Launched tiled: with ``accumulate`` each block adds (Σ s, fluid
+    count) once to ``solve.residual[2 mode : 2 mode + 2]`` (without: the source before the warm
+    start, which only its sign is read of)."""
+    with_walls, floor_only_flag = wall_mode(walls)
+    floor_only = 1 if floor_only_flag else 0
+    loop = listed_loop(divergence_term(with_walls))
+
+    @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
+    def dfsph_predict(model: Model, grid: CellGrid, packed: Packed, dt: float, solve: Solve, accumulate: int):
+        block, lane = wp.tid()
+        k = block * wp.block_dim() + lane
+        source = float(0.0)
+        fluid = float(0.0)
+        if k < packed.points.shape[0]:
+            if int(packed.motion[k][3]) == FLUID:
+                q = pair_query(model, packed, k, floor_only, wp.static(with_walls))
+                count = packed.neighbour_count[k]
+                rate = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, float(0.0))
+                if wp.static(mode == DENSITY):
+                    source = wp.max(solve.theta[k] + dt * rate - 1.0, 0.0)
+                else:
+                    source = wp.max(dt * rate, 0.0)
+                if not wp.isfinite(source):
+                    source = 0.0
+                fluid = 1.0
+            t = packed.terms[k]
+            packed.terms[k] = wp.vec2(source * solve.factor[k] / (dt * dt), t[1])
+        total = wp.tile_sum(wp.tile(source))
+        counted = wp.tile_sum(wp.tile(fluid))
+        if lane == 0 and accumulate != 0:
+            wp.atomic_add(solve.residual, 2 * mode, total[0])
+            wp.atomic_add(solve.residual, 2 * mode + 1, counted[0])
+
+    return dfsph_predict
+
+
+@wp.func
+def image_push(n: Mover, q: PairQuery, image: wp.vec3, m: int, acc: wp.vec3) -> wp.vec3:
+    """A wall image of j pushes with j's stiffness (a solid's image, n.kappa = 0, with κ_i)."""
+    return acc + (n.volume * (q.kappa + n.kappa)) * grad_w_spiky(q.x - image, q.h)
+
+
+@functools.cache
+def push_term(with_walls: bool):
+    """Pair term of Σ_j V_j (κ_i + κ_j) ∇W_ij (solids: κ_j = 0, the pressure mirrored)."""
+
+    @wp.func
+    def term(packed: Packed, q: PairQuery, j: int, acc: wp.vec3) -> wp.vec3:
+        n4 = packed.points[j]
+        x_j = wp.vec3(n4[0], n4[1], n4[2])
+        r = q.x - x_j
+        if not (wp.dot(r, r) < q.h2):
+            return acc
+        n = Mover()
+        n.volume = n4[3] * q.inv_rest_density
+        n.v = wp.vec3(0.0)
+        n.kappa = float(0.0)
+        phase_j = int(packed.motion[j][3])
+        if phase_j == FLUID:
+            n.kappa = packed_kappa(packed, j)
+        out = acc
+        if phase_j == FLUID or phase_j == SOLID:
+            out = acc + (n.volume * (q.kappa + n.kappa)) * grad_w_spiky(r, q.h)
+            if wp.static(with_walls):
+                out = wp.static(wall_image_loop(image_push))(
+                    x_j, q.wall_mask, q.planes, 1, q.wall_loop_end, n, q, out
+                )
+        return out
+
+    return term
+
+
+@wp.func
+def packed_kappa(packed: Packed, j: int) -> float:
+    """κ_j of the current iteration: the solves keep it in ``packed.terms[j][0]``, beside ρ_j
+    (where the WCSPH force kernel reads p/ρ², so :func:`clear_kappa` zeroes it before that runs)."""
+    return packed.terms[j][0]
+
+
+@wp.kernel
+def clear_kappa(packed: Packed):
+    """``packed.terms`` = (0, ρ): the force kernel then adds no pressure."""
+    k = wp.tid()
+    packed.terms[k] = wp.vec2(0.0, packed.terms[k][1])
+
+
+@functools.cache
+def update_kernel(walls: str = "none"):
+    """``v_i -= Δt Σ_j V_j (κ_i + κ_j) ∇W_ij`` over the listed neighbours and their images
+    (κ_j read from ``packed.terms``, see :func:`packed_kappa`); ``kappa_sum += κ_i``."""
+    with_walls, floor_only_flag = wall_mode(walls)
+    floor_only = 1 if floor_only_flag else 0
+    loop = listed_loop(push_term(with_walls))
+
+    @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
+    def dfsph_update(model: Model, grid: CellGrid, packed: Packed, dt: float, solve: Solve):
+        k = wp.tid()
+        m4 = packed.motion[k]
+        if int(m4[3]) != FLUID:
+            return
+        q = pair_query(model, packed, k, floor_only, wp.static(with_walls))
+        q.kappa = packed.terms[k][0]
+        count = packed.neighbour_count[k]
+        push = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, wp.vec3(0.0))
+        v = q.v - dt * push
+        packed.motion[k] = wp.vec4(v[0], v[1], v[2], m4[3])
+        solve.kappa_sum[k] = solve.kappa_sum[k] + q.kappa
+
+    return dfsph_update
+
+
+@functools.cache
+def check_kernel(mode: int):
+    """One thread: the mean source of the last prediction against ``tolerance``; sets
+    ``solve.condition`` (iterate again while above it and under ``max_iterations``), and once
+    the solve ends adds it to the frame's statistics. Clears the residual sums for the next."""
+
+    @wp.kernel
+    def dfsph_check(solve: Solve, tolerance: float, max_iterations: int):
+        total = solve.residual[2 * mode]
+        count = solve.residual[2 * mode + 1]
+        solve.residual[2 * mode] = 0.0
+        solve.residual[2 * mode + 1] = 0.0
+        mean = float(0.0)
+        if count > 0.0:
+            mean = total / count
+        predictions = solve.predictions[mode] + 1
+        iterations = predictions - 1
+        converged = mean <= tolerance  # NaN counts as converged: the stability check names it
+        if not converged and iterations < max_iterations:
+            solve.predictions[mode] = predictions
+            solve.condition[0] = 1
+            return
+        solve.predictions[mode] = 0
+        solve.condition[0] = 0
+        base = mode * 8
+        it = float(iterations)
+        solve.stats[base + 0] = solve.stats[base + 0] + it
+        solve.stats[base + 1] = wp.max(solve.stats[base + 1], it)
+        solve.stats[base + 2] = solve.stats[base + 2] + 1.0
+        if not converged:
+            solve.stats[base + 3] = solve.stats[base + 3] + 1.0
+        solve.stats[base + 4] = mean
+        solve.stats[base + 5] = wp.max(solve.stats[base + 5], mean)
+        solve.stats[base + 6] = solve.stats[base + 6] + mean
+
+    return dfsph_check
+
+
+# --------------------------------------------------------------------------------------------------
+# Around the iterations: warm start, prediction of v*, the write-back
+# --------------------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def warm_start(grid: CellGrid, packed: Packed, previous: wp.array(dtype=float), scale: float, solve: Solve):
+    """κ_i = ω × ``scale`` × ``previous[i]`` (the last step's applied κ, in particle order) for
+    fluid slots whose source (``packed.terms[k][0]``) is positive, 0 elsewhere (as Bender's
+    implementation: a particle that is not compressing gets no push), staged for the first
+    update; the solve's applied sum restarts."""
+    k = wp.tid()
+    kappa = float(0.0)
+    if int(packed.motion[k][3]) == FLUID and packed.terms[k][0] > 0.0:
+        kappa = WARM_START * scale * previous[grid.order[k]]
+        if not wp.isfinite(kappa):
+            kappa = 0.0
+    solve.kappa_sum[k] = 0.0
+    t = packed.terms[k]
+    packed.terms[k] = wp.vec2(kappa, t[1])
+
+
+@wp.kernel
+def store_kappa(grid: CellGrid, packed: Packed, scale: float, solve: Solve, stored: wp.array(dtype=float)):
+    """``stored[i]`` = ``scale`` × the κ applied in this solve (the next step's warm start)."""
+    k = wp.tid()
+    value = float(0.0)
+    if int(packed.motion[k][3]) == FLUID:
+        value = scale * solve.kappa_sum[k]
+    stored[grid.order[k]] = value
+
+
+@wp.kernel
+def predict_velocity(grid: CellGrid, packed: Packed, dt: float, accelerations: wp.array(dtype=wp.vec3)):
+    """v* = v + Δt a_nonpressure of fluid slots (a in particle order)."""
+    k = wp.tid()
+    m4 = packed.motion[k]
+    if int(m4[3]) != FLUID:
+        return
+    v = wp.vec3(m4[0], m4[1], m4[2]) + dt * accelerations[grid.order[k]]
+    packed.motion[k] = wp.vec4(v[0], v[1], v[2], m4[3])
+
+
+@wp.kernel
+def write_velocities(grid: CellGrid, packed: Packed, dt: float, state: State):
+    """The solved velocities back into the state; a = (v_new − v_old)/Δt, the step's whole
+    acceleration (the force limit of the time step and the stability check read it)."""
+    k = wp.tid()
+    m4 = packed.motion[k]
+    i = grid.order[k]
+    if int(m4[3]) != FLUID:
+        return
+    v = wp.vec3(m4[0], m4[1], m4[2])
+    if dt > 0.0:
+        state.accelerations[i] = (v - state.velocities[i]) / dt
+    state.velocities[i] = v

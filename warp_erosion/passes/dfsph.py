@@ -1,0 +1,303 @@
+"""The passes of the divergence-free SPH solver (``[fluid] solver = "dfsph"``; kernels/dfsph.py).
+
+A step: ``dfsph_advect`` (x += v Δt, walls, cells), the grid sort and gather shared with WCSPH,
+``dfsph_density`` (ρ, α, neighbour lists), ``dfsph_divergence`` (the divergence-free solve),
+``dfsph_forces`` (non-pressure accelerations: the WCSPH force kernel with no pressure, and the
+surface-tension pass after it), ``dfsph_pressure`` (v* = v + a Δt, the constant-density solve,
+the velocities back into the state). Each solve is a warm start and Jacobi iterations under
+``wp.capture_while``: its residual is tested on the device, so nothing reads back to the host
+within a frame and a captured CUDA graph holds the solves (conditional nodes). The iteration
+counts and residuals stay on the device until :func:`read_stats` (the time loop, each frame).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import warp as wp
+
+from ..kernels import dfsph as k_dfsph
+from ..kernels import forces as k_forces
+from .frame import reorder_buffers
+from .registry import PassSpec
+
+log = logging.getLogger(__name__)
+
+SOLVES = {k_dfsph.DENSITY: "density", k_dfsph.DIVERGENCE: "divergence"}
+"""The two solves by index: the constant-density and the divergence-free solve."""
+
+
+def _enabled(features) -> bool:
+    return features.dfsph
+
+
+def _why_not(sim) -> str:
+    return f'[fluid].solver = "{sim.config.fluid.solver}"'
+
+
+def _solve(ws) -> k_dfsph.Solve:
+    """The solves' scratch (slot order) and counters, made once per workspace."""
+    if "dfsph.solve" not in ws.scratch:
+        n = ws.particle_count
+        s = k_dfsph.Solve()
+        s.factor = ws.scratch_array("dfsph.factor", n, float)
+        s.theta = ws.scratch_array("dfsph.theta", n, float)
+        s.kappa_sum = ws.scratch_array("dfsph.kappa_sum", n, float)
+        s.residual = ws.scratch_array("dfsph.residual", 4, float)
+        s.predictions = ws.scratch_array("dfsph.predictions", 2, wp.int32)
+        s.condition = ws.scratch_array("dfsph.condition", 1, wp.int32)
+        s.stats = ws.scratch_array("dfsph.stats", 2 * k_dfsph.STATS_STRIDE, float)
+        ws.scratch["dfsph.solve"] = s
+    return ws.scratch["dfsph.solve"]
+
+
+def _divergence_stiffness(ws) -> wp.array:
+    """The divergence solve's applied κ of the last step, per particle: carried from step to
+    step (reordered with the persistent fields, saved in checkpoints)."""
+    return ws.carried_array("divergence_stiffness", ws.particle_count, float)
+
+
+def _prepare(ws) -> None:
+    _solve(ws)
+    _divergence_stiffness(ws)
+    reorder_buffers(ws)
+
+
+def _advect(ws) -> None:
+    f, g = ws.features, ws.neighbours
+    g.begin()
+    kernel = k_dfsph.advect_kernel(f.xsph, f.walls)
+    ws.launch(
+        "dfsph_advect", kernel, [ws.model, ws.grid, ws.dt, ws.state.struct, g.keys, g.ranks, g.cell_counts]
+    )
+
+
+def _density(ws) -> None:
+    kernel = k_dfsph.density_factor_kernel(ws.features.walls)
+    dt = ws.dt if ws.stage == "step" else 0.0
+    ws.launch("dfsph_density", kernel, [ws.model, ws.grid, ws.packed, dt, ws.state.struct, _solve(ws)])
+
+
+def _run_solve(
+    ws, mode: int, previous: wp.array, scale: float, tolerance: float, cap: int, *, sourced: bool
+) -> None:
+    """Warm start (where the source is positive: computed here unless ``sourced``, the density
+    pass having left it), then Jacobi iterations (update, predict, check) while the device says so."""
+    s, n, dev = _solve(ws), ws.particle_count, ws.device
+    walls = ws.features.walls
+    update = k_dfsph.update_kernel(walls)
+    predict = k_dfsph.predict_kernel(walls, mode)
+    check = k_dfsph.check_kernel(mode)
+    block = 128 if dev.is_cuda else 1
+    blocks = (n + block - 1) // block
+    common = [ws.model, ws.grid, ws.packed, ws.dt, s]
+
+    def iterate() -> None:
+        wp.launch(update, n, common, device=dev)
+        wp.launch_tiled(predict, dim=[blocks], inputs=[*common, 1], block_dim=block, device=dev)
+        wp.launch(check, 1, [s, tolerance, cap], device=dev)
+
+    if not sourced:
+        wp.launch_tiled(predict, dim=[blocks], inputs=[*common, 0], block_dim=block, device=dev)
+    wp.launch(k_dfsph.warm_start, n, [ws.grid, ws.packed, previous, scale, s], device=dev)
+    iterate()  # the warm start applied, and its residual
+    wp.capture_while(s.condition, iterate)
+
+
+def _divergence(ws) -> None:
+    fl = ws.config.fluid
+    with ws.counted("dfsph_divergence"):
+        _run_solve(
+            ws,
+            k_dfsph.DIVERGENCE,
+            _divergence_stiffness(ws),
+            1.0,
+            fl.divergence_error,
+            fl.max_divergence_iterations,
+            sourced=True,
+        )
+        wp.launch(
+            k_dfsph.store_kappa,
+            ws.particle_count,
+            [ws.grid, ws.packed, 1.0, _solve(ws), _divergence_stiffness(ws)],
+            device=ws.device,
+        )
+
+
+def _forces(ws) -> None:
+    f = ws.features
+    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, False)
+    with ws.counted("dfsph_forces"):
+        wp.launch(k_dfsph.clear_kappa, ws.particle_count, [ws.packed], device=ws.device)
+        wp.launch(
+            kernel,
+            ws.particle_count,
+            [ws.model, ws.grid, ws.packed, 0.0, ws.state.velocities, ws.state.accelerations_new],
+            device=ws.device,
+        )
+
+
+def _pressure(ws) -> None:
+    fl, s, n, dev = ws.config.fluid, _solve(ws), ws.particle_count, ws.device
+    rho0 = float(fl.rest_density)
+    with ws.counted("dfsph_pressure"):
+        wp.launch(
+            k_dfsph.predict_velocity, n, [ws.grid, ws.packed, ws.dt, ws.state.accelerations_new], device=dev
+        )
+        _run_solve(
+            ws,
+            k_dfsph.DENSITY,
+            ws.state.pressure,
+            1.0 / rho0,
+            fl.density_error,
+            fl.max_density_iterations,
+            sourced=False,
+        )
+        # p = ρ0 κ: the pressure field, and the next step's warm start.
+        wp.launch(k_dfsph.store_kappa, n, [ws.grid, ws.packed, rho0, s, ws.state.pressure], device=dev)
+        wp.launch(k_dfsph.write_velocities, n, [ws.grid, ws.packed, ws.dt, ws.state.struct], device=dev)
+
+
+def read_stats(ws, reset: bool = True) -> dict[str, dict[str, float]] | None:
+    """Iterations and residuals of both solves since the last read (None if the solver is not
+    DFSPH or no step ran): per solve ``iterations`` (mean per step), ``max_iterations`` (most
+    in a step), ``steps``, ``capped`` (steps that hit the cap), ``residual`` (the last step's
+    final residual), ``max_residual``, ``mean_residual``. Reads back to the host: call it
+    between frames, not within one."""
+    if "dfsph.solve" not in ws.scratch:
+        return None
+    stats = _solve(ws).stats
+    values = stats.numpy().astype(np.float64)
+    if reset:
+        stats.zero_()
+    out = {}
+    for mode, name in SOLVES.items():
+        v = values[mode * k_dfsph.STATS_STRIDE : (mode + 1) * k_dfsph.STATS_STRIDE]
+        steps = v[2]
+        if steps <= 0:
+            return None
+        out[name] = {
+            "iterations": v[0] / steps,
+            "max_iterations": v[1],
+            "steps": steps,
+            "capped": v[3],
+            "residual": v[4],
+            "max_residual": v[5],
+            "mean_residual": v[6] / steps,
+        }
+    return out
+
+
+def describe_stats(stats: dict[str, dict[str, float]]) -> str:
+    """One line: each solve's mean and most iterations per step and its largest residual."""
+    parts = []
+    for name, s in stats.items():
+        capped = f", {s['capped']:.0f} steps at the cap" if s["capped"] else ""
+        parts.append(
+            f"{name} {s['iterations']:.1f} it/step (max {s['max_iterations']:.0f}), "
+            f"residual ≤ {100 * s['max_residual']:.3g}%{capped}"
+        )
+    return "DFSPH " + "; ".join(parts)
+
+
+def report_frame(sim) -> None:
+    """Log the frame's iteration counts and residuals (a warning where a solve hit its cap);
+    kept as ``sim.solver_stats``."""
+    stats = read_stats(sim.workspace)
+    sim.solver_stats = stats
+    if stats is None:
+        return
+    line = f"frame {sim.frame}: " + describe_stats(stats)
+    capped = [name for name, s in stats.items() if s["capped"]]
+    if capped:
+        fl = sim.config.fluid
+        caps = {"density": fl.max_density_iterations, "divergence": fl.max_divergence_iterations}
+        keys = {"density": "max_density_iterations", "divergence": "max_divergence_iterations"}
+        detail = ", ".join(f"the {n} solve hit [fluid].{keys[n]} = {caps[n]}" for n in capped)
+        log.warning(
+            "%s: %s; its residual stayed above the tolerance (a smaller step or a larger cap)", line, detail
+        )
+    else:
+        log.info("%s", line)
+
+
+def _last(sim) -> str:
+    stats = getattr(sim, "solver_stats", None)
+    return (
+        f"; last frame: {describe_stats(stats)}" if stats else "; iterations and residuals logged each frame"
+    )
+
+
+DFSPH_ADVECT = PassSpec(
+    "dfsph_advect",
+    ("step",),
+    "dfsph_advect",
+    _enabled,
+    lambda sim: "DFSPH: x' = x + v Δt (symplectic Euler; v from the last step's solves)",
+    _advect,
+    why_not=_why_not,
+)
+
+
+DFSPH_DENSITY = PassSpec(
+    "dfsph_density",
+    ("setup", "step", ("frame end", "detached")),
+    "dfsph_density_factor",
+    _enabled,
+    lambda sim: (
+        "poly6 density and the DFSPH factor α (mixed poly6/spiky gradients)"
+        + (", with solid boundary volumes" if sim.features.solids else "")
+    ),
+    _density,
+    why_not=_why_not,
+    prepare=_prepare,
+)
+
+
+DFSPH_DIVERGENCE = PassSpec(
+    "dfsph_divergence",
+    ("step",),
+    "dfsph_update/predict/check",
+    _enabled,
+    lambda sim: (
+        f"divergence-free solve: Jacobi until mean Dρ/Dt·Δt/ρ0 ≤ {sim.config.fluid.divergence_error:g} "
+        f"(≤ {sim.config.fluid.max_divergence_iterations} iterations), warm-started"
+    ),
+    _divergence,
+    why_not=_why_not,
+)
+
+
+DFSPH_FORCES = PassSpec(
+    "dfsph_forces",
+    ("step",),
+    "compute_fluid_forces",
+    _enabled,
+    lambda sim: (
+        "non-pressure accelerations: gravity"
+        + (f" + viscosity μ = {sim.config.fluid.viscosity:g} Pa·s" if sim.features.viscosity else "")
+        + (" + solid friction" if sim.features.solids else "")
+        + " (the WCSPH force kernel, pressure zero)"
+    ),
+    _forces,
+    why_not=_why_not,
+)
+
+
+DFSPH_PRESSURE = PassSpec(
+    "dfsph_pressure",
+    ("step",),
+    "dfsph_update/predict/check",
+    _enabled,
+    lambda sim: (
+        (
+            f"constant-density solve on v* = v + a Δt: Jacobi until mean (ρ*/ρ0 - 1)+ ≤ "
+            f"{sim.config.fluid.density_error:g} (≤ {sim.config.fluid.max_density_iterations} "
+            f"iterations), warm-started; p = ρ0 κ"
+        )
+        + _last(sim)
+    ),
+    _pressure,
+    why_not=_why_not,
+)
