@@ -74,6 +74,8 @@ def flow_speed_warnings(config: SceneConfig) -> list[str]:
     from .solver.timestep import sound_speed  # the solver's c: the Tait c, or sqrt(k)
 
     fluid, domain = config.fluid, config.domain
+    if fluid.solver != "wcsph":  # an incompressible solver has no sound speed to outrun
+        return []
     c = sound_speed(fluid.eos, fluid.sound_speed, fluid.stiffness)
     speeds = [
         (f"[fluid.block][{k}].velocity: the initial speed", math.sqrt(sum(v * v for v in b.velocity)))

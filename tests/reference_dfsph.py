@@ -1,0 +1,143 @@
+"""Float64 NumPy reference of one DFSPH step (Bender & Koschier 2017), brute force, O(N²).
+
+Written from the paper's equations and docs (kernels/dfsph.py states the discretisation this
+project chose: poly6 density, spiky gradients in both solves, Akinci boundary volumes, the warm
+start of Bender's implementation), on top of the kernels of tests/reference_sph.py, so that the
+Warp passes can be checked against it. No wall images: the reference covers ``walls = "none"``.
+
+A step, for fluid particles F and solid samples S (lent mass m_j or Ψ_b, V_j = lent_j/ρ0):
+
+1. x += v Δt (fluid);
+2. ρ_i = Σ_j lent_j W_poly6(r_ij), θ_i = ρ_i/ρ0; g_i = Σ_{j≠i} V_j ∇W_ij;
+   α_i = 1/(|g_i|² + Σ_{j∈F, j≠i} V_i V_j |∇W_ij|²) (0 if that is ≤ 10⁻⁶/h²);
+3. divergence solve on v: s_i = max(Δt Dθ_i/Dt, 0), Dθ_i/Dt = Σ_j V_j (v_i − v_j)·∇W_ij;
+4. v* = v + Δt (g + a_viscosity + a_friction);
+5. density solve on v*: s_i = max(θ_i + Δt Dθ_i/Dt − 1, 0).
+
+Each solve: κ⁰_i = ω κ_prev,i where the first source is positive (else 0), applied; then
+predict s, test mean(s) over F ≤ tol or iterations ≥ cap, else κ_i = s_i α_i/Δt² and
+v_i −= Δt [Σ_{j∈F} V_j (κ_i + κ_j) ∇W_ij + Σ_{b∈S} V_b κ_i ∇W_ib]. The applied κ summed is the
+next warm start (the density solve's as p = ρ0 κ).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from . import reference_sph as ref
+except ImportError:  # pragma: no cover - depends on how pytest imports the file
+    import reference_sph as ref
+
+WARM_START = 0.5
+
+
+def _pairs(x: np.ndarray, h: float):
+    rvec = x[:, None, :] - x[None, :, :]
+    r = np.linalg.norm(rvec, axis=2)
+    return rvec, r
+
+
+def dfsph_step(
+    x,
+    v,
+    lent,
+    fluid,
+    *,
+    dt: float,
+    h: float,
+    rho0: float,
+    gravity,
+    mu: float,
+    kappa_density,
+    kappa_divergence,
+    tol_density: float,
+    tol_divergence: float,
+    cap_density: int,
+    cap_divergence: int,
+) -> dict:
+    """One step; returns positions, velocities, density, the applied κ of both solves, the
+    iterations and the final mean residual of each solve (float64)."""
+    x = np.array(x, np.float64)
+    v = np.array(v, np.float64)
+    lent = np.asarray(lent, np.float64)
+    fluid = np.asarray(fluid, bool)
+    solid = ~fluid & (lent > 0)
+    v_start = v.copy()
+    x[fluid] += v[fluid] * dt
+    rvec, r = _pairs(x, h)
+    near = r < h
+    w = np.where(near, ref.w_poly6(r, h), 0.0)
+    rho = (w * lent[None, :]).sum(axis=1)
+    theta = rho / rho0
+    vol = lent / rho0
+    grad = ref.grad_w_spiky(rvec.reshape(-1, 3), h).reshape(rvec.shape)  # ∇W(x_i − x_j), 0 at r = 0
+    grad[~near] = 0.0
+    g = np.einsum("j,ijk->ik", vol, grad)
+    fluid_pair = fluid[None, :] & ~np.eye(len(x), dtype=bool)
+    self_sum = vol * np.einsum("ij,j,ij->i", fluid_pair, vol, np.einsum("ijk,ijk->ij", grad, grad))
+    diag = np.einsum("ik,ik->i", g, g) + self_sum
+    alpha = np.where(diag > 1e-6 / h**2, 1.0 / np.where(diag > 0, diag, 1.0), 0.0)
+    alpha[~fluid] = 0.0
+    n_fluid = max(int(fluid.sum()), 1)
+
+    def rate(vel):
+        vv = np.where(fluid[:, None], vel, 0.0)
+        dv = vv[:, None, :] - vv[None, :, :]
+        return np.einsum("j,ijk,ijk->i", vol * (fluid | solid), dv, grad)
+
+    def push(vel, kappa):
+        k_f = np.where(fluid, kappa, 0.0)
+        coef = (k_f[:, None] + k_f[None, :]) * (vol * fluid)[None, :] + k_f[:, None] * (vol * solid)[None, :]
+        out = vel - dt * np.einsum("ij,ijk->ik", coef, grad)
+        return np.where(fluid[:, None], out, vel)
+
+    def solve(vel, source_of, previous, tol, cap):
+        s = source_of(vel)
+        kappa = np.where(fluid & (s > 0), WARM_START * previous, 0.0)
+        applied = kappa.copy()
+        vel = push(vel, kappa)
+        iterations = 0
+        while True:
+            s = np.where(fluid, source_of(vel), 0.0)
+            mean = s.sum() / n_fluid
+            if mean <= tol or iterations >= cap:
+                return vel, applied, iterations, mean
+            kappa = s * alpha / dt**2
+            vel = push(vel, kappa)
+            applied += kappa
+            iterations += 1
+
+    v, k_div, it_div, res_div = solve(
+        v,
+        lambda vel: np.maximum(dt * rate(vel), 0.0),
+        np.asarray(kappa_divergence, np.float64),
+        tol_divergence,
+        cap_divergence,
+    )
+    # Non-pressure accelerations: gravity, viscosity (fluid pairs), friction against solids at rest.
+    lap = np.where(near, ref.lap_w_viscosity(r, h), 0.0)
+    rho_safe = np.where(rho > 0, rho, 1.0)
+    a = np.tile(np.asarray(gravity, np.float64), (len(x), 1))
+    visc = mu * (lent * fluid)[None, :] * lap / (rho_safe[:, None] * rho_safe[None, :])
+    np.fill_diagonal(visc, 0.0)
+    a += np.einsum("ij,ijk->ik", visc, v[None, :, :] - v[:, None, :])
+    friction = mu * (lent * solid)[None, :] * lap / (rho_safe[:, None] * rho0)
+    a -= friction.sum(axis=1)[:, None] * v
+    v = np.where(fluid[:, None], v + dt * a, v)
+    v, k_den, it_den, res_den = solve(
+        v,
+        lambda vel: np.maximum(theta + dt * rate(vel) - 1.0, 0.0),
+        np.asarray(kappa_density, np.float64),
+        tol_density,
+        cap_density,
+    )
+    return {
+        "positions": x,
+        "velocities": np.where(fluid[:, None], v, v_start),
+        "density": np.where(fluid, rho, 0.0),
+        "kappa_density": np.where(fluid, k_den, 0.0),
+        "kappa_divergence": np.where(fluid, k_div, 0.0),
+        "iterations": (it_den, it_div),
+        "residuals": (res_den, res_div),
+    }

@@ -1,0 +1,196 @@
+"""DFSPH (``[fluid] solver = "dfsph"``): steps against the float64 reference of both solves
+(tests/reference_dfsph.py), the residual converging below tolerance, the plan, and bad keys."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from warp_erosion.config import SceneError, load_scene_config
+from warp_erosion.model import FLUID, SOLID, ParticleSet
+from warp_erosion.passes.dfsph import read_stats
+from warp_erosion.scene import Scene
+from warp_erosion.solver import Simulation
+
+try:
+    from . import reference_dfsph as ref
+except ImportError:  # pragma: no cover - depends on how pytest imports the file
+    import reference_dfsph as ref
+
+SPACING = 0.05
+BASE = {
+    "simulation": {"fps": 50, "time_step": 0.002},
+    "domain": {"lower": [-1.0, -1.0, -1.0], "upper": [1.0, 1.0, 1.0], "walls": "none"},
+    "fluid": {
+        "solver": "dfsph",
+        "spacing": SPACING,
+        "viscosity": 0.05,
+        "block": [{"lower": [0.0, 0.0, 0.0], "upper": [0.1, 0.1, 0.1]}],
+    },
+}
+
+
+def _random_set(rng, fluid_count=48, solid_count=16) -> ParticleSet:
+    """A jittered cluster (a coincident pair, a lone particle far off) above a patch of solid
+    samples, with random velocities."""
+    x = rng.uniform(0.0, 0.15, size=(fluid_count, 3))  # ~1.7 × the lattice's density
+    x[1] = x[0]  # coincident
+    x[2] = [0.8, 0.8, 0.8]  # alone
+    v = rng.normal(scale=0.3, size=(fluid_count, 3)) - 2.0 * (x - 0.075)  # converging
+    solid = np.column_stack(
+        [rng.uniform(0.0, 0.15, solid_count), np.full(solid_count, -0.03), rng.uniform(0.0, 0.15, solid_count)]
+    )
+    mass0 = 1000.0 * SPACING**3
+    mass = np.concatenate([mass0 * rng.uniform(0.8, 1.2, fluid_count), np.full(solid_count, mass0)])
+    phase = np.concatenate([np.full(fluid_count, FLUID), np.full(solid_count, SOLID)])
+    object_id = np.concatenate([np.full(fluid_count, -1), np.zeros(solid_count, int)])
+    return ParticleSet(
+        np.vstack([x, solid]), np.vstack([v, np.zeros((solid_count, 3))]), mass, phase, object_id=object_id
+    )
+
+
+def _simulation(device, particles: ParticleSet, **fluid) -> Simulation:
+    data = copy.deepcopy(BASE)
+    data["fluid"].update(fluid)
+    scene = Scene(load_scene_config(data), device=device)
+    scene.particles = particles
+    sim = Simulation(scene, device)
+    sim.use_graph = False
+    return sim
+
+
+def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int):
+    fl = sim.config.fluid
+    fluid = particles.phase == FLUID
+    lent = np.where(fluid, particles.mass, np.where(particles.phase == SOLID, particles.mass, 0.0))
+    x, v = particles.positions, particles.velocities
+    k_den = np.zeros(len(x))
+    k_div = np.zeros(len(x))
+    out, iterations = None, []
+    for _ in range(steps):
+        out = ref.dfsph_step(
+            x,
+            v,
+            lent,
+            fluid,
+            dt=sim.dt,
+            h=sim.smoothing_length,
+            rho0=fl.rest_density,
+            gravity=sim.config.simulation.gravity,
+            mu=fl.viscosity,
+            kappa_density=k_den,
+            kappa_divergence=k_div,
+            tol_density=fl.density_error,
+            tol_divergence=fl.divergence_error,
+            cap_density=fl.max_density_iterations,
+            cap_divergence=fl.max_divergence_iterations,
+        )
+        x, v, k_den, k_div = out["positions"], out["velocities"], out["kappa_density"], out["kappa_divergence"]
+        iterations.append(out["iterations"])
+    return out, np.array(iterations)
+
+
+def _by_id(sim: Simulation, name: str) -> np.ndarray:
+    values = getattr(sim.state, name).numpy()
+    return values[np.argsort(sim.state.ids.numpy())]
+
+
+@pytest.mark.parametrize("iterations", [3, 100])
+def test_dfsph_steps_match_the_float64_reference(device, iterations):
+    """Two steps (the second warm-started from the first) of a random set with solids: a fixed
+    number of Jacobi iterations per solve (tolerance unreachable), and the converging default."""
+    rng = np.random.default_rng(7)
+    particles = _random_set(rng)
+    tol = 1e-7 if iterations == 3 else 1e-3
+    keys = {
+        "density_error": tol,
+        "divergence_error": tol,
+        "max_density_iterations": iterations,
+        "max_divergence_iterations": iterations,
+    }
+    sim = _simulation(device, particles, **keys)
+    steps = 2
+    for _ in range(steps):
+        sim.step()
+    expected, iterations_ref = _reference_steps(sim, particles, steps)
+    fluid = particles.phase == FLUID
+    scale_v = np.abs(expected["velocities"][fluid]).max()
+    np.testing.assert_allclose(_by_id(sim, "positions")[fluid], expected["positions"][fluid], atol=1e-6)
+    np.testing.assert_allclose(
+        _by_id(sim, "velocities")[fluid], expected["velocities"][fluid], atol=2e-4 * scale_v
+    )
+    np.testing.assert_allclose(_by_id(sim, "density")[fluid], expected["density"][fluid], rtol=1e-4, atol=1e-3)
+    pressure = expected["kappa_density"][fluid] * sim.config.fluid.rest_density
+    np.testing.assert_allclose(_by_id(sim, "pressure")[fluid], pressure, rtol=1e-3, atol=1e-3 * pressure.max())
+    stats = read_stats(sim.workspace)
+    assert stats["density"]["steps"] == steps
+    assert iterations_ref.max() >= 1  # the solves had work to do
+    for m, name in enumerate(("density", "divergence")):
+        done = iterations_ref[:, m]
+        if iterations == 3:  # the same iterations, step by step, up to the cap (never past it)
+            assert stats[name]["max_iterations"] == done.max() <= 3
+            assert stats[name]["iterations"] * steps == done.sum()
+            assert stats[name]["capped"] == np.count_nonzero(done == 3)
+        else:
+            assert stats[name]["capped"] == 0
+            assert stats[name]["max_iterations"] == pytest.approx(done.max(), abs=1)
+
+
+def test_solve_residual_converges_below_tolerance(device):
+    """A compressed block (lattice squeezed 10%) falls onto solids: both solves end each step
+    below their tolerance within the cap, and the solve's own residual is what the log reports."""
+    rng = np.random.default_rng(3)
+    axis = np.arange(6) * SPACING * 0.9
+    x = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3) + 0.001 * rng.normal(size=(216, 3))
+    n = len(x)
+    particles = ParticleSet(x, np.zeros((n, 3)), np.full(n, 1000.0 * SPACING**3), np.full(n, FLUID))
+    sim = _simulation(device, particles, density_error=1e-3, divergence_error=1e-3)
+    for _ in range(5):
+        sim.step()
+    stats = read_stats(sim.workspace)
+    for name in ("density", "divergence"):
+        assert stats[name]["capped"] == 0
+        assert stats[name]["max_residual"] <= 1e-3
+    assert stats["density"]["max_iterations"] >= 1  # the squeeze needed the solve
+
+
+def test_dfsph_plan_runs_its_passes_and_skips_wcsph(device):
+    rng = np.random.default_rng(1)
+    sim = _simulation(device, _random_set(rng))
+    steps = {p.name: p for p in sim.plan() if p.stage == "step"}
+    for name in ("dfsph_advect", "dfsph_density", "dfsph_divergence", "dfsph_forces", "dfsph_pressure"):
+        assert steps[name].enabled, name
+    for name in ("integrate_positions", "density_pressure", "fluid_forces", "integrate_velocities"):
+        assert not steps[name].enabled and "solver" in steps[name].reason, name
+    sim.advance_frame()
+    assert sim.solver_stats is not None
+    after = {p.name: p for p in sim.plan() if p.stage == "step"}
+    assert "last frame: DFSPH density" in after["dfsph_pressure"].reason
+    assert sim.dt_limit != "acoustic"
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "expected"),
+    [
+        ("solver", "iisph", "expected one of"),
+        ("solver", 3, "expected"),
+        ("density_error", 0.0, "> 0"),
+        ("density_error", -1.0, "> 0"),
+        ("density_error", float("nan"), ""),
+        ("divergence_error", 0.9, "≤ 0.5"),
+        ("max_density_iterations", 0, "≥ 1"),
+        ("max_divergence_iterations", 2.5, "integer"),
+        ("max_divergence_iterations", True, ""),
+        ("max_density_iterations", 10**9, "≤ 10000"),
+    ],
+)
+def test_hostile_dfsph_keys_name_key_and_value(key, value, expected):
+    data = copy.deepcopy(BASE)
+    data["fluid"][key] = value
+    with pytest.raises(SceneError) as info:
+        load_scene_config(data)
+    message = str(info.value)
+    assert f"[fluid].{key}" in message and "\n" not in message
+    assert expected in message
