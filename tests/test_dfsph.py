@@ -40,7 +40,11 @@ def _random_set(rng, fluid_count=48, solid_count=16) -> ParticleSet:
     x[2] = [0.8, 0.8, 0.8]  # alone
     v = rng.normal(scale=0.3, size=(fluid_count, 3)) - 2.0 * (x - 0.075)  # converging
     solid = np.column_stack(
-        [rng.uniform(0.0, 0.15, solid_count), np.full(solid_count, -0.03), rng.uniform(0.0, 0.15, solid_count)]
+        [
+            rng.uniform(0.0, 0.15, solid_count),
+            np.full(solid_count, -0.03),
+            rng.uniform(0.0, 0.15, solid_count),
+        ]
     )
     mass0 = 1000.0 * SPACING**3
     mass = np.concatenate([mass0 * rng.uniform(0.8, 1.2, fluid_count), np.full(solid_count, mass0)])
@@ -87,7 +91,12 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int):
             cap_density=fl.max_density_iterations,
             cap_divergence=fl.max_divergence_iterations,
         )
-        x, v, k_den, k_div = out["positions"], out["velocities"], out["kappa_density"], out["kappa_divergence"]
+        x, v, k_den, k_div = (
+            out["positions"],
+            out["velocities"],
+            out["kappa_density"],
+            out["kappa_divergence"],
+        )
         iterations.append(out["iterations"])
     return out, np.array(iterations)
 
@@ -121,9 +130,13 @@ def test_dfsph_steps_match_the_float64_reference(device, iterations):
     np.testing.assert_allclose(
         _by_id(sim, "velocities")[fluid], expected["velocities"][fluid], atol=2e-4 * scale_v
     )
-    np.testing.assert_allclose(_by_id(sim, "density")[fluid], expected["density"][fluid], rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(
+        _by_id(sim, "density")[fluid], expected["density"][fluid], rtol=1e-4, atol=1e-3
+    )
     pressure = expected["kappa_density"][fluid] * sim.config.fluid.rest_density
-    np.testing.assert_allclose(_by_id(sim, "pressure")[fluid], pressure, rtol=1e-3, atol=1e-3 * pressure.max())
+    np.testing.assert_allclose(
+        _by_id(sim, "pressure")[fluid], pressure, rtol=1e-3, atol=1e-3 * pressure.max()
+    )
     stats = read_stats(sim.workspace)
     assert stats["density"]["steps"] == steps
     assert iterations_ref.max() >= 1  # the solves had work to do
@@ -143,7 +156,9 @@ def test_solve_residual_converges_below_tolerance(device):
     below their tolerance within the cap, and the solve's own residual is what the log reports."""
     rng = np.random.default_rng(3)
     axis = np.arange(6) * SPACING * 0.9
-    x = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3) + 0.001 * rng.normal(size=(216, 3))
+    x = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3) + 0.001 * rng.normal(
+        size=(216, 3)
+    )
     n = len(x)
     particles = ParticleSet(x, np.zeros((n, 3)), np.full(n, 1000.0 * SPACING**3), np.full(n, FLUID))
     sim = _simulation(device, particles, density_error=1e-3, divergence_error=1e-3)

@@ -144,5 +144,9 @@ def run_benchmarks(
             rows += bench_peer(device, 10 if is_cuda else steps, repeats, scaled=is_cuda or full)
         elif group == "paper":
             rows += bench_paper(device, steps, repeats)
+        elif group == "dfsph":
+            from .dfsph import bench_dfsph
+
+            rows += bench_dfsph(device, (10**5, 10**6) if is_cuda else (10**4,), frames=3 if quick else 6)
     rows += bench_modules(device, groups, quick)
     return rows

@@ -28,7 +28,7 @@ __all__ = [
     "write_markdown",
 ]
 
-GROUPS = ("solver", "passes", "peer", "paper", "sampling", "render", "usd")
+GROUPS = ("solver", "passes", "peer", "paper", "dfsph", "sampling", "render", "usd")
 """The groups of rows a run can ask for (``--only``); the solver, passes, peer and paper groups
 come out in this order, the module groups after them (see :func:`warp_erosion.bench.suite.run_benchmarks`)."""
 
