@@ -162,7 +162,36 @@ STABILITY_CASES: tuple[StabilityCase, ...] = (
         requires=("solid",),
     ),
 )
-"""The cases of ``python -m warp_erosion.study stability``."""
+"""The WCSPH cases of ``python -m warp_erosion.study stability``, and (below) DFSPH's."""
+
+DFSPH_CASE_NAMES = (
+    "baseline: small dam break (Tait c = 25 m/s)",
+    "water viscosity μ = 1e-3 Pa·s, no artificial viscosity",
+    "honey μ = 10 Pa·s",
+    "fixed dt = 0.01 s, far above the bound",
+    "coincident particles: two identical blocks",
+    "impact on the floor at 20 m/s",
+    "impact at 150 m/s, above [simulation].max_speed = 100 m/s",
+    "few neighbours: h/spacing = 1.2",
+    "many neighbours: h/spacing = 4",
+    "surface tension of water σ = 0.0728 N/m",
+    "single particle falling onto the floor",
+    "empty fluid (no block)",
+)
+"""The stiff and extreme cases also run with ``[fluid] solver = "dfsph"`` (the EOS cases have no
+meaning for an incompressible solver, whose step has no acoustic limit)."""
+
+STABILITY_CASES = STABILITY_CASES + tuple(
+    StabilityCase(
+        "DFSPH: " + case.name.replace(" (Tait c = 25 m/s)", ""),
+        deep_merge(case.overrides, {"fluid": {"solver": "dfsph"}}),
+        frames=case.frames,
+        cheap=False,
+        requires=("fluid.solver",),
+    )
+    for case in STABILITY_CASES
+    if case.name in DFSPH_CASE_NAMES
+)
 
 
 class _Records(logging.Handler):
