@@ -29,7 +29,7 @@ A κ_i alone changes θ*_i by −Δt² κ_i a_ii with ``a_ii = |g_i|² + Σ_j V_
 fluid neighbours and their images; α_i = 1/a_ii (0 where a_ii vanishes: a lone particle).
 
 **Warm start** (2017 §4.1): each solve starts by applying ω κ of the previous step
-(:data:`WARM_START`); the applied total is stored (the density solve's as ``pressure = ρ0 κ``),
+(ω of :data:`WARM_START`); the applied total is stored (the density solve's as ``pressure = ρ0 κ``),
 so that a resting fluid needs few iterations. The residual test runs on the device
 (:func:`check_kernel` sets the condition of ``wp.capture_while``), so a CUDA graph holds the
 whole solve; per-frame statistics stay on the device until the frame ends.
@@ -45,14 +45,18 @@ from .integrate import wall_projection
 from .model import Model, Packed
 from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, assign_cell, listed_loop, slot_loop
 from .phase import FLUID, SOLID
-from .smoothing import grad_w_spiky, w_poly6
+from .smoothing import grad_w_cubic, w_cubic
 
 wp.set_module_options({"enable_backward": False})
 
-WARM_START = wp.constant(0.5)
-"""ω: the fraction of the previous step's applied stiffness each solve starts with (Bender &
-Koschier's implementation in SPlisHSPlasH halves it too: the clamped sources only push, so the
-warm start must decay where the fluid no longer needs it)."""
+WARM_START = (0.5, 0.5)
+"""ω of the density and the divergence solve: the fraction of the previous step's applied
+stiffness each starts with, where the first source is positive (2017 §4.1; halved as in
+Bender's implementation, SPlisHSPlasH: the clamped sources only push, so the warm start must
+decay where the fluid no longer needs it). Measured (hydrostatic column, CPU): ω = 1 for the
+density solve ratchets up (at 0.02 m the column bounced at 0.25 m/s, a particle read 9.6% low
+within 12 steps); ω = 1 with projected iterations (the applied total kept ≥ 0, increments of
+either sign, half-weighted when negative) blew the dam break up and left 30% errors at 0.01 m."""
 
 DENSITY, DIVERGENCE = 0, 1
 """The two solves (index of their counters and statistics)."""
@@ -60,7 +64,15 @@ DENSITY, DIVERGENCE = 0, 1
 STATS_STRIDE = 8
 """Statistics per solve in :attr:`Solve.stats`: [0] iterations summed over the frame's steps,
 [1] most in one step, [2] solves, [3] solves that hit the iteration cap, [4] the last solve's
-final residual, [5] the largest final residual, [6] final residuals summed."""
+final residual, [5] the largest final residual, [6] final residuals summed, [7] the largest
+final max s_i."""
+
+MAX_ERROR_FACTOR = wp.constant(10.0)
+"""A solve also iterates while one particle's source exceeds this × its tolerance (the paper
+tests the mean only; averaged over a fluid whose free surface and splashes read 0, the mean
+lets a few particles at a wall or an impact compress by percents before any iteration runs,
+and correcting that at once in one step throws the fluid back: a hydrostatic column at 0.02 m
+bounced at 0.27 m/s)."""
 
 
 @wp.struct
@@ -74,13 +86,21 @@ class Solve:
     kappa_sum: wp.array(dtype=float)
     """κ applied so far in this solve [m²/s²] (the next step's warm start)."""
     residual: wp.array(dtype=float)
-    """[2 m]: Σ s_i and the fluid count of the last prediction of solve m."""
+    """[3 m : 3 m + 3]: Σ s_i, the fluid count and max s_i of the last prediction of solve m."""
     predictions: wp.array(dtype=wp.int32)
     """[m]: predictions made in the current solve m (iterations + 1)."""
     condition: wp.array(dtype=wp.int32)
     """[0]: 1 while the running solve iterates (``wp.capture_while``)."""
     stats: wp.array(dtype=float)
     """Per-frame statistics, :data:`STATS_STRIDE` per solve."""
+    support: wp.array(dtype=wp.int32)
+    """Neighbours (wall images included, itself not) of each fluid slot within h."""
+    density_scale: float
+    """c: ρ_i = c Σ_j m_j W_ij, so that the interior of the rest lattice reads ρ0 with the cubic
+    kernel (the masses are set for the poly6 sum; c = Σ_lattice W_poly6 / Σ_lattice W_cubic)."""
+    min_support: int
+    """Fewer neighbours than this: the divergence solve leaves the particle alone (a free-surface
+    particle's truncated kernel reads a divergence that is not there)."""
 
 
 @functools.cache
@@ -139,7 +159,9 @@ class PairQuery:
 
 
 @wp.func
-def pair_query(model: Model, packed: Packed, k: int, floor_only: int, with_walls: bool) -> PairQuery:
+def pair_query(
+    model: Model, packed: Packed, k: int, floor_only: int, with_walls: bool, density_scale: float
+) -> PairQuery:
     p4 = packed.points[k]
     m4 = packed.motion[k]
     q = PairQuery()
@@ -148,7 +170,7 @@ def pair_query(model: Model, packed: Packed, k: int, floor_only: int, with_walls
     q.slot = k
     q.h = model.smoothing_length
     q.h2 = q.h * q.h
-    q.inv_rest_density = 1.0 / model.rest_density
+    q.inv_rest_density = density_scale / model.rest_density  # V_j = c m_j / ρ0
     q.volume = p4[3] * q.inv_rest_density
     q.kappa = 0.0
     q.wall_mask = int(0)
@@ -176,6 +198,7 @@ class FactorSum:
     self_sum: float
     rate: float
     count: int
+    support: int
 
 
 @wp.struct
@@ -196,9 +219,11 @@ def add_factor(acc: FactorSum, q: PairQuery, r: wp.vec3, n: Lender) -> FactorSum
     r2 = wp.dot(r, r)
     if not (r2 < q.h2):
         return out
-    out.rho = acc.rho + n.lent * w_poly6(r2, q.h)
+    out.rho = acc.rho + n.lent * w_cubic(r2, q.h)
+    if n.lent > 0.0:
+        out.support = acc.support + 1
     vol = n.lent * q.inv_rest_density
-    grad = grad_w_spiky(r, q.h)
+    grad = grad_w_cubic(r, q.h)
     out.grad = acc.grad + vol * grad
     out.rate = acc.rate + vol * wp.dot(q.v - n.v, grad)
     if n.fluid == 1:
@@ -237,7 +262,7 @@ def factor_term(with_walls: bool):
         if n.fluid == 1:
             n.v = wp.vec3(m4[0], m4[1], m4[2])
         if j == q.slot:  # itself: its mass in ρ, no gradient
-            out.rho = out.rho + n.lent * w_poly6(0.0, q.h)
+            out.rho = out.rho + n.lent * w_cubic(0.0, q.h)
         else:
             out = add_factor(out, q, r, n)
         if wp.static(with_walls):
@@ -268,8 +293,9 @@ def density_factor_kernel(walls: str = "none"):
             packed.neighbour_count[k] = 0
             solve.factor[k] = 0.0
             solve.theta[k] = 0.0
+            solve.support[k] = 0
             return
-        q = pair_query(model, packed, k, floor_only, wp.static(with_walls))
+        q = pair_query(model, packed, k, floor_only, wp.static(with_walls), solve.density_scale)
         acc = FactorSum()
         acc = wp.static(loop)(grid, q.x, q.h, packed, q, acc)
         diag = wp.dot(acc.grad, acc.grad) + acc.self_sum
@@ -277,14 +303,16 @@ def density_factor_kernel(walls: str = "none"):
         if diag > 1.0e-6 / q.h2:
             factor = 1.0 / diag
         i = grid.order[k]
-        state.density[i] = acc.rho
+        rho = acc.rho * solve.density_scale
+        state.density[i] = rho
         source = wp.max(dt * acc.rate, 0.0)
-        if not wp.isfinite(source):
+        if not wp.isfinite(source) or acc.support < solve.min_support:
             source = 0.0
-        packed.terms[k] = wp.vec2(source, acc.rho)
+        packed.terms[k] = wp.vec2(source, rho)
         packed.neighbour_count[k] = acc.count
         solve.factor[k] = factor
         solve.theta[k] = acc.rho * q.inv_rest_density
+        solve.support[k] = acc.support
 
     return dfsph_density_factor
 
@@ -306,7 +334,7 @@ class Mover:
 @wp.func
 def image_divergence(n: Mover, q: PairQuery, image: wp.vec3, m: int, acc: float) -> float:
     """A wall image moves with the reflected velocity (a solid's image, n.v = 0, stands still)."""
-    return acc + n.volume * wp.dot(q.v - reflect_velocity(n.v, m), grad_w_spiky(q.x - image, q.h))
+    return acc + n.volume * wp.dot(q.v - reflect_velocity(n.v, m), grad_w_cubic(q.x - image, q.h))
 
 
 @functools.cache
@@ -326,7 +354,7 @@ def divergence_term(with_walls: bool):
         n.v = wp.vec3(0.0)
         if int(m4[3]) == FLUID:
             n.v = wp.vec3(m4[0], m4[1], m4[2])
-        out = acc + n.volume * wp.dot(q.v - n.v, grad_w_spiky(r, q.h))
+        out = acc + n.volume * wp.dot(q.v - n.v, grad_w_cubic(r, q.h))
         if wp.static(with_walls):
             out = wp.static(wall_image_loop(image_divergence))(
                 x_j, q.wall_mask, q.planes, 1, q.wall_loop_end, n, q, out
@@ -342,7 +370,7 @@ def predict_kernel(walls: str, mode: int):
 
     ``mode`` :data:`DENSITY`: s_i = max(θ_i + Δt Dθ_i/Dt − 1, 0); :data:`DIVERGENCE`:
     s_i = max(Δt Dθ_i/Dt, 0). Launched tiled: with ``accumulate`` each block adds (Σ s, fluid
-    count) once to ``solve.residual[2 mode : 2 mode + 2]`` (without: the source before the warm
+    count, max s) once to ``solve.residual[3 mode : 3 mode + 3]`` (without: the source before the warm
     start, which only its sign is read of)."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
@@ -356,23 +384,29 @@ def predict_kernel(walls: str, mode: int):
         fluid = float(0.0)
         if k < packed.points.shape[0]:
             if int(packed.motion[k][3]) == FLUID:
-                q = pair_query(model, packed, k, floor_only, wp.static(with_walls))
+                q = pair_query(model, packed, k, floor_only, wp.static(with_walls), solve.density_scale)
                 count = packed.neighbour_count[k]
                 rate = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, float(0.0))
                 if wp.static(mode == DENSITY):
                     source = wp.max(solve.theta[k] + dt * rate - 1.0, 0.0)
                 else:
                     source = wp.max(dt * rate, 0.0)
-                if not wp.isfinite(source):
+                    if solve.support[k] < solve.min_support:
+                        source = 0.0
+                kappa = source * solve.factor[k] / (dt * dt)
+                if not (wp.isfinite(source) and wp.isfinite(kappa)):
                     source = 0.0
+                    kappa = 0.0
                 fluid = 1.0
             t = packed.terms[k]
-            packed.terms[k] = wp.vec2(source * solve.factor[k] / (dt * dt), t[1])
+            packed.terms[k] = wp.vec2(kappa, t[1])
         total = wp.tile_sum(wp.tile(source))
         counted = wp.tile_sum(wp.tile(fluid))
+        largest = wp.tile_max(wp.tile(source))
         if lane == 0 and accumulate != 0:
-            wp.atomic_add(solve.residual, 2 * mode, total[0])
-            wp.atomic_add(solve.residual, 2 * mode + 1, counted[0])
+            wp.atomic_add(solve.residual, 3 * mode, total[0])
+            wp.atomic_add(solve.residual, 3 * mode + 1, counted[0])
+            wp.atomic_max(solve.residual, 3 * mode + 2, largest[0])
 
     return dfsph_predict
 
@@ -380,7 +414,7 @@ def predict_kernel(walls: str, mode: int):
 @wp.func
 def image_push(n: Mover, q: PairQuery, image: wp.vec3, m: int, acc: wp.vec3) -> wp.vec3:
     """A wall image of j pushes with j's stiffness (a solid's image, n.kappa = 0, with κ_i)."""
-    return acc + (n.volume * (q.kappa + n.kappa)) * grad_w_spiky(q.x - image, q.h)
+    return acc + (n.volume * (q.kappa + n.kappa)) * grad_w_cubic(q.x - image, q.h)
 
 
 @functools.cache
@@ -403,7 +437,7 @@ def push_term(with_walls: bool):
             n.kappa = packed_kappa(packed, j)
         out = acc
         if phase_j == FLUID or phase_j == SOLID:
-            out = acc + (n.volume * (q.kappa + n.kappa)) * grad_w_spiky(r, q.h)
+            out = acc + (n.volume * (q.kappa + n.kappa)) * grad_w_cubic(r, q.h)
             if wp.static(with_walls):
                 out = wp.static(wall_image_loop(image_push))(
                     x_j, q.wall_mask, q.planes, 1, q.wall_loop_end, n, q, out
@@ -441,7 +475,7 @@ def update_kernel(walls: str = "none"):
         m4 = packed.motion[k]
         if int(m4[3]) != FLUID:
             return
-        q = pair_query(model, packed, k, floor_only, wp.static(with_walls))
+        q = pair_query(model, packed, k, floor_only, wp.static(with_walls), solve.density_scale)
         q.kappa = packed.terms[k][0]
         count = packed.neighbour_count[k]
         push = wp.static(loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, q, wp.vec3(0.0))
@@ -454,22 +488,26 @@ def update_kernel(walls: str = "none"):
 
 @functools.cache
 def check_kernel(mode: int):
-    """One thread: the mean source of the last prediction against ``tolerance``; sets
+    """One thread: the mean source of the last prediction against ``tolerance`` and its largest
+    against :data:`MAX_ERROR_FACTOR` × ``tolerance``; sets
     ``solve.condition`` (iterate again while above it and under ``max_iterations``), and once
     the solve ends adds it to the frame's statistics. Clears the residual sums for the next."""
 
     @wp.kernel
     def dfsph_check(solve: Solve, tolerance: float, max_iterations: int):
-        total = solve.residual[2 * mode]
-        count = solve.residual[2 * mode + 1]
-        solve.residual[2 * mode] = 0.0
-        solve.residual[2 * mode + 1] = 0.0
+        total = solve.residual[3 * mode]
+        count = solve.residual[3 * mode + 1]
+        largest = solve.residual[3 * mode + 2]
+        solve.residual[3 * mode] = 0.0
+        solve.residual[3 * mode + 1] = 0.0
+        solve.residual[3 * mode + 2] = 0.0
         mean = float(0.0)
         if count > 0.0:
             mean = total / count
         predictions = solve.predictions[mode] + 1
         iterations = predictions - 1
-        converged = mean <= tolerance  # NaN counts as converged: the stability check names it
+        # NaN counts as converged: the stability check names it.
+        converged = mean <= tolerance and not (largest > MAX_ERROR_FACTOR * tolerance)
         if not converged and iterations < max_iterations:
             solve.predictions[mode] = predictions
             solve.condition[0] = 1
@@ -486,6 +524,7 @@ def check_kernel(mode: int):
         solve.stats[base + 4] = mean
         solve.stats[base + 5] = wp.max(solve.stats[base + 5], mean)
         solve.stats[base + 6] = solve.stats[base + 6] + mean
+        solve.stats[base + 7] = wp.max(solve.stats[base + 7], largest)
 
     return dfsph_check
 
@@ -497,14 +536,14 @@ def check_kernel(mode: int):
 
 @wp.kernel
 def warm_start(grid: CellGrid, packed: Packed, previous: wp.array(dtype=float), scale: float, solve: Solve):
-    """κ_i = ω × ``scale`` × ``previous[i]`` (the last step's applied κ, in particle order) for
+    """κ_i = ``scale`` × ``previous[i]`` (ω and the unit folded into ``scale``; the last step's applied κ, in particle order) for
     fluid slots whose source (``packed.terms[k][0]``) is positive, 0 elsewhere (as Bender's
     implementation: a particle that is not compressing gets no push), staged for the first
     update; the solve's applied sum restarts."""
     k = wp.tid()
     kappa = float(0.0)
     if int(packed.motion[k][3]) == FLUID and packed.terms[k][0] > 0.0:
-        kappa = WARM_START * scale * previous[grid.order[k]]
+        kappa = scale * previous[grid.order[k]]
         if not wp.isfinite(kappa):
             kappa = 0.0
     solve.kappa_sum[k] = 0.0

@@ -80,3 +80,37 @@ def lap_w_viscosity(d: float, h: float) -> float:
     if not (d < h):
         return 0.0
     return 45.0 / (PI * pow6(h)) * (h - d)
+
+
+@wp.func
+def w_cubic(r2: float, h: float) -> float:
+    """Cubic B-spline (Monaghan 1992) with support ``h``, of the squared distance: with
+    ``q = r/h`` and ``σ = 8/(π h³)``, ``σ (6q³ − 6q² + 1)`` for q ≤ ½ and ``2σ (1 − q)³`` for
+    ½ < q < 1. DFSPH's kernel (Bender & Koschier 2017 use it for ρ, α and ∇W alike)."""
+    h2 = h * h
+    if not (r2 < h2):
+        return 0.0
+    q = wp.sqrt(r2) / h
+    sigma = 8.0 / (PI * h * h2)
+    if q <= 0.5:
+        return sigma * (6.0 * q * q * (q - 1.0) + 1.0)
+    d = 1.0 - q
+    return 2.0 * sigma * d * d * d
+
+
+@wp.func
+def grad_w_cubic(r: wp.vec3, h: float) -> wp.vec3:
+    """Gradient of :func:`w_cubic`: ``(σ/h) (18q² − 12q) r̂`` for q ≤ ½, ``−(6σ/h) (1 − q)² r̂``
+    beyond (continuous at q = ½; zero at r = 0 and for r ≥ h)."""
+    d = wp.length(r)
+    if not (d < h) or d <= 1.0e-12 * h:
+        return wp.vec3(0.0)
+    q = d / h
+    scale = 8.0 / (PI * h * h * h * h)
+    slope = float(0.0)
+    if q <= 0.5:
+        slope = scale * (18.0 * q * q - 12.0 * q)
+    else:
+        e = 1.0 - q
+        slope = -6.0 * scale * e * e
+    return (slope / d) * r

@@ -1,21 +1,25 @@
 """Float64 NumPy reference of one DFSPH step (Bender & Koschier 2017), brute force, O(N²).
 
 Written from the paper's equations and docs (kernels/dfsph.py states the discretisation this
-project chose: poly6 density, spiky gradients in both solves, Akinci boundary volumes, the warm
-start of Bender's implementation), on top of the kernels of tests/reference_sph.py, so that the
-Warp passes can be checked against it. No wall images: the reference covers ``walls = "none"``.
+project chose: the cubic B-spline for ρ, α and ∇W alike, ρ scaled by c so that the rest lattice
+reads ρ0, Akinci boundary volumes, the warm start of Bender's implementation), with its own
+kernel and lattice sums below (the viscosity of tests/reference_sph.py), so that the Warp passes
+can be checked against it. No wall images: the reference covers ``walls = "none"``.
 
-A step, for fluid particles F and solid samples S (lent mass m_j or Ψ_b, V_j = lent_j/ρ0):
+A step, for fluid particles F and solid samples S (lent mass m_j or Ψ_b, V_j = c lent_j/ρ0,
+c = Σ_lattice W_poly6 / Σ_lattice W_cubic at the scene's spacing and h):
 
 1. x += v Δt (fluid);
-2. ρ_i = Σ_j lent_j W_poly6(r_ij), θ_i = ρ_i/ρ0; g_i = Σ_{j≠i} V_j ∇W_ij;
+2. ρ_i = c Σ_j lent_j W(r_ij), θ_i = ρ_i/ρ0; g_i = Σ_{j≠i} V_j ∇W_ij;
    α_i = 1/(|g_i|² + Σ_{j∈F, j≠i} V_i V_j |∇W_ij|²) (0 if that is ≤ 10⁻⁶/h²);
-3. divergence solve on v: s_i = max(Δt Dθ_i/Dt, 0), Dθ_i/Dt = Σ_j V_j (v_i − v_j)·∇W_ij;
+3. divergence solve on v: s_i = max(Δt Dθ_i/Dt, 0), Dθ_i/Dt = Σ_j V_j (v_i − v_j)·∇W_ij, and
+   s_i = 0 where i has fewer than ⌈0.75 × the lattice's neighbour count⌉ neighbours within h;
 4. v* = v + Δt (g + a_viscosity + a_friction);
 5. density solve on v*: s_i = max(θ_i + Δt Dθ_i/Dt − 1, 0).
 
 Each solve: κ⁰_i = ω κ_prev,i where the first source is positive (else 0), applied; then
-predict s, test mean(s) over F ≤ tol or iterations ≥ cap, else κ_i = s_i α_i/Δt² and
+predict s, test mean(s) over F ≤ tol and max(s) ≤ 10 tol, or iterations ≥ cap, else
+κ_i = s_i α_i/Δt² and
 v_i −= Δt [Σ_{j∈F} V_j (κ_i + κ_j) ∇W_ij + Σ_{b∈S} V_b κ_i ∇W_ib]. The applied κ summed is the
 next warm start (the density solve's as p = ρ0 κ).
 """
@@ -30,6 +34,40 @@ except ImportError:  # pragma: no cover - depends on how pytest imports the file
     import reference_sph as ref
 
 WARM_START = 0.5
+MAX_ERROR_FACTOR = 10.0
+MIN_SUPPORT_FRACTION = 0.75
+
+
+def w_cubic(r, h: float) -> np.ndarray:
+    """Cubic B-spline with support h: σ(6q³ − 6q² + 1) (q ≤ ½), 2σ(1 − q)³ (q < 1), σ = 8/(πh³)."""
+    q = np.asarray(r, np.float64) / h
+    sigma = 8.0 / (np.pi * h**3)
+    inner = sigma * (6.0 * q**3 - 6.0 * q**2 + 1.0)
+    outer = 2.0 * sigma * np.clip(1.0 - q, 0.0, None) ** 3
+    return np.where(q <= 0.5, inner, np.where(q < 1.0, outer, 0.0))
+
+
+def grad_w_cubic(rvec, h: float) -> np.ndarray:
+    """∇W of :func:`w_cubic` at r = x_i − x_j (0 at r = 0 and r ≥ h)."""
+    rvec = np.asarray(rvec, np.float64)
+    r = np.linalg.norm(rvec, axis=-1)
+    q = r / h
+    c = 8.0 / (np.pi * h**4)
+    slope = np.where(q <= 0.5, c * (18.0 * q**2 - 12.0 * q), -6.0 * c * np.clip(1.0 - q, 0.0, None) ** 2)
+    slope = np.where((q < 1.0) & (r > 0.0), slope, 0.0)
+    return (slope / np.where(r > 0.0, r, 1.0))[..., None] * rvec
+
+
+def lattice_calibration(spacing: float, h: float) -> tuple[float, int]:
+    """(c, minimum support): c = Σ W_poly6 / Σ W_cubic over the cubic lattice of ``spacing``
+    within h (origin included), and ⌈0.75 × its neighbour count⌉."""
+    n = int(np.ceil(h / spacing))
+    axis = np.arange(-n, n + 1) * spacing
+    grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    r = np.linalg.norm(grid, axis=1)
+    r = r[r < h]
+    poly6 = ref.w_poly6(r, h).sum()
+    return float(poly6 / w_cubic(r, h).sum()), int(np.ceil(MIN_SUPPORT_FRACTION * (r.size - 1)))
 
 
 def _pairs(x: np.ndarray, h: float):
@@ -46,6 +84,7 @@ def dfsph_step(
     *,
     dt: float,
     h: float,
+    spacing: float,
     rho0: float,
     gravity,
     mu: float,
@@ -67,12 +106,15 @@ def dfsph_step(
     x[fluid] += v[fluid] * dt
     rvec, r = _pairs(x, h)
     near = r < h
-    w = np.where(near, ref.w_poly6(r, h), 0.0)
-    rho = (w * lent[None, :]).sum(axis=1)
+    scale, min_support = lattice_calibration(spacing, h)
+    w = np.where(near, w_cubic(r, h), 0.0)
+    rho = scale * (w * lent[None, :]).sum(axis=1)
     theta = rho / rho0
-    vol = lent / rho0
-    grad = ref.grad_w_spiky(rvec.reshape(-1, 3), h).reshape(rvec.shape)  # ∇W(x_i − x_j), 0 at r = 0
+    vol = scale * lent / rho0
+    grad = grad_w_cubic(rvec, h)  # ∇W(x_i − x_j), 0 at r = 0
     grad[~near] = 0.0
+    support = (near & ~np.eye(len(x), dtype=bool) & (lent > 0)[None, :]).sum(axis=1)
+    deficient = support < min_support
     g = np.einsum("j,ijk->ik", vol, grad)
     fluid_pair = fluid[None, :] & ~np.eye(len(x), dtype=bool)
     self_sum = vol * np.einsum("ij,j,ij->i", fluid_pair, vol, np.einsum("ijk,ijk->ij", grad, grad))
@@ -101,7 +143,7 @@ def dfsph_step(
         while True:
             s = np.where(fluid, source_of(vel), 0.0)
             mean = s.sum() / n_fluid
-            if mean <= tol or iterations >= cap:
+            if (mean <= tol and s.max() <= MAX_ERROR_FACTOR * tol) or iterations >= cap:
                 return vel, applied, iterations, mean
             kappa = s * alpha / dt**2
             vel = push(vel, kappa)
@@ -110,7 +152,7 @@ def dfsph_step(
 
     v, k_div, it_div, res_div = solve(
         v,
-        lambda vel: np.maximum(dt * rate(vel), 0.0),
+        lambda vel: np.where(deficient, 0.0, np.maximum(dt * rate(vel), 0.0)),
         np.asarray(kappa_divergence, np.float64),
         tol_divergence,
         cap_divergence,

@@ -81,6 +81,7 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int):
             fluid,
             dt=sim.dt,
             h=sim.smoothing_length,
+            spacing=fl.spacing,
             rho0=fl.rest_density,
             gravity=sim.config.simulation.gravity,
             mu=fl.viscosity,
@@ -168,6 +169,7 @@ def test_solve_residual_converges_below_tolerance(device):
     for name in ("density", "divergence"):
         assert stats[name]["capped"] == 0
         assert stats[name]["max_residual"] <= 1e-3
+        assert stats[name]["max_source"] <= 10 * 1e-3  # no single particle far above it
     assert stats["density"]["max_iterations"] >= 1  # the squeeze needed the solve
 
 
@@ -209,3 +211,74 @@ def test_hostile_dfsph_keys_name_key_and_value(key, value, expected):
     message = str(info.value)
     assert f"[fluid].{key}" in message and "\n" not in message
     assert expected in message
+
+
+def test_cubic_kernel_matches_reference(device):
+    """w_cubic / grad_w_cubic (kernels/smoothing.py) against the float64 reference on random
+    and awkward separations (r = 0, r = h/2, r = h, beyond); the reference integrates to 1 and
+    its gradient matches central differences of W."""
+    import warp as wp
+
+    from warp_erosion.kernels.smoothing import grad_w_cubic, w_cubic
+
+    @wp.kernel
+    def evaluate(r: wp.array(dtype=wp.vec3), h: float, w: wp.array(dtype=float), g: wp.array(dtype=wp.vec3)):
+        i = wp.tid()
+        w[i] = w_cubic(wp.dot(r[i], r[i]), h)
+        g[i] = grad_w_cubic(r[i], h)
+
+    h = 0.1
+    rng = np.random.default_rng(5)
+    r = rng.normal(size=(400, 3)) * 0.05
+    r[0] = 0.0
+    r[1] = [0.5 * h, 0.0, 0.0]
+    r[2] = [0.0, h, 0.0]
+    r[3] = [0.0, 0.0, 1.5 * h]
+    rw = wp.array(r.astype(np.float32), dtype=wp.vec3, device=device)
+    w = wp.zeros(len(r), float, device=device)
+    g = wp.zeros(len(r), wp.vec3, device=device)
+    wp.launch(evaluate, len(r), [rw, h, w, g], device=device)
+    r64 = r.astype(np.float32).astype(np.float64)
+    want_w = ref.w_cubic(np.linalg.norm(r64, axis=1), h)
+    want_g = ref.grad_w_cubic(r64, h)
+    np.testing.assert_allclose(w.numpy(), want_w, rtol=1e-5, atol=1e-6 * want_w.max())
+    np.testing.assert_allclose(g.numpy(), want_g, rtol=1e-4, atol=1e-5 * np.abs(want_g).max())
+    assert want_w[2] == want_w[3] == 0.0 and not np.any(want_g[[0, 2, 3]])
+    # The reference itself: ∫W dV = 1 (radial quadrature) and ∇W = dW/dr r̂ by differences.
+    s = np.linspace(0.0, h, 20001)
+    assert np.trapezoid(4 * np.pi * s**2 * ref.w_cubic(s, h), s) == pytest.approx(1.0, rel=1e-6)
+    d = 1e-6
+    x = r64[4:20]
+    fd = np.stack(
+        [
+            (
+                ref.w_cubic(np.linalg.norm(x + d * e, axis=1), h)
+                - ref.w_cubic(np.linalg.norm(x - d * e, axis=1), h)
+            )
+            / (2 * d)
+            for e in np.eye(3)
+        ],
+        axis=1,
+    )
+    np.testing.assert_allclose(ref.grad_w_cubic(x, h), fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("ratio", [1.2, 1.5, 2.0, 3.0])
+def test_density_calibration_matches_reference(ratio):
+    """c and the minimum support of passes/dfsph.py against the reference's own lattice sums;
+    c Σ m W_cubic over the rest lattice is then ρ0 (the mass is the poly6 one)."""
+    from warp_erosion.model.assembly import poly6_lattice_sum
+    from warp_erosion.passes.dfsph import kernel_calibration
+
+    spacing = 0.01
+    h = ratio * spacing
+    c, support = kernel_calibration(spacing, h)
+    c_ref, support_ref = ref.lattice_calibration(spacing, h)
+    assert c == pytest.approx(c_ref, rel=1e-12) and support == support_ref
+    assert support == {1.2: 5, 1.5: 14, 2.0: 20, 3.0: 69}[ratio]
+    n = int(np.ceil(ratio))
+    axis = np.arange(-n, n + 1) * spacing
+    grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    mass = 1000.0 / poly6_lattice_sum(spacing, h)
+    rho = c * mass * ref.w_cubic(np.linalg.norm(grid, axis=1), h).sum()
+    assert rho == pytest.approx(1000.0, rel=1e-9)

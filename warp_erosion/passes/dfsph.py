@@ -13,6 +13,7 @@ counts and residuals stay on the device until :func:`read_stats` (the time loop,
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 import warp as wp
@@ -36,6 +37,36 @@ def _why_not(sim) -> str:
     return f'[fluid].solver = "{sim.config.fluid.solver}"'
 
 
+MIN_SUPPORT_FRACTION = 0.75
+"""A fluid particle with fewer neighbours than this fraction of an interior lattice particle's
+is left out of the divergence-free solve (SPlisHSPlasH skips fewer than 20 of 26 in 3D at
+h = 2 spacings: a truncated kernel at a free surface or a splash reads a divergence that the
+missing neighbours would cancel)."""
+
+
+def lattice_sums(spacing: float, h: float) -> tuple[float, float, int]:
+    """(Σ W_poly6, Σ W_cubic, neighbours) over an infinite cubic lattice of ``spacing`` within
+    ``h`` of the origin (the origin in both sums, not among the neighbours), float64."""
+    n = int(math.ceil(h / spacing))
+    k = np.arange(-n, n + 1, dtype=np.float64) * spacing
+    gx, gy, gz = np.meshgrid(k, k, k, indexing="ij")
+    r = np.sqrt(gx * gx + gy * gy + gz * gz).ravel()
+    r = r[r < h]
+    q = r / h
+    poly6 = 315.0 / (64.0 * math.pi * h**9) * (h * h - r * r) ** 3
+    sigma = 8.0 / (math.pi * h**3)
+    cubic = np.where(q <= 0.5, sigma * (6.0 * q**3 - 6.0 * q**2 + 1.0), 2.0 * sigma * (1.0 - q) ** 3)
+    return float(poly6.sum()), float(cubic.sum()), int(r.size - 1)
+
+
+def kernel_calibration(spacing: float, h: float) -> tuple[float, int]:
+    """(c, minimum support) of the DFSPH density: ``c = Σ W_poly6 / Σ W_cubic`` over the rest
+    lattice (the particle mass makes the poly6 sum read ρ0, kernels/dfsph.py uses the cubic
+    spline), and :data:`MIN_SUPPORT_FRACTION` of the lattice's neighbour count."""
+    poly6, cubic, neighbours = lattice_sums(spacing, h)
+    return poly6 / cubic, int(math.ceil(MIN_SUPPORT_FRACTION * neighbours))
+
+
 def _solve(ws) -> k_dfsph.Solve:
     """The solves' scratch (slot order) and counters, made once per workspace."""
     if "dfsph.solve" not in ws.scratch:
@@ -44,10 +75,13 @@ def _solve(ws) -> k_dfsph.Solve:
         s.factor = ws.scratch_array("dfsph.factor", n, float)
         s.theta = ws.scratch_array("dfsph.theta", n, float)
         s.kappa_sum = ws.scratch_array("dfsph.kappa_sum", n, float)
-        s.residual = ws.scratch_array("dfsph.residual", 4, float)
+        s.residual = ws.scratch_array("dfsph.residual", 6, float)
         s.predictions = ws.scratch_array("dfsph.predictions", 2, wp.int32)
         s.condition = ws.scratch_array("dfsph.condition", 1, wp.int32)
         s.stats = ws.scratch_array("dfsph.stats", 2 * k_dfsph.STATS_STRIDE, float)
+        s.support = ws.scratch_array("dfsph.support", n, wp.int32)
+        fl = ws.config.fluid
+        s.density_scale, s.min_support = kernel_calibration(fl.spacing, fl.smoothing_length)
         ws.scratch["dfsph.solve"] = s
     return ws.scratch["dfsph.solve"]
 
@@ -100,7 +134,8 @@ def _run_solve(
 
     if not sourced:
         wp.launch_tiled(predict, dim=[blocks], inputs=[*common, 0], block_dim=block, device=dev)
-    wp.launch(k_dfsph.warm_start, n, [ws.grid, ws.packed, previous, scale, s], device=dev)
+    omega = k_dfsph.WARM_START[mode]
+    wp.launch(k_dfsph.warm_start, n, [ws.grid, ws.packed, previous, omega * scale, s], device=dev)
     iterate()  # the warm start applied, and its residual
     wp.capture_while(s.condition, iterate)
 
@@ -163,7 +198,8 @@ def read_stats(ws, reset: bool = True) -> dict[str, dict[str, float]] | None:
     """Iterations and residuals of both solves since the last read (None if the solver is not
     DFSPH or no step ran): per solve ``iterations`` (mean per step), ``max_iterations`` (most
     in a step), ``steps``, ``capped`` (steps that hit the cap), ``residual`` (the last step's
-    final residual), ``max_residual``, ``mean_residual``. Reads back to the host: call it
+    final residual), ``max_residual``, ``mean_residual``, ``max_source`` (the largest single
+    particle's final source). Reads back to the host: call it
     between frames, not within one."""
     if "dfsph.solve" not in ws.scratch:
         return None
@@ -185,6 +221,7 @@ def read_stats(ws, reset: bool = True) -> dict[str, dict[str, float]] | None:
             "residual": v[4],
             "max_residual": v[5],
             "mean_residual": v[6] / steps,
+            "max_source": v[7],
         }
     return out
 
@@ -246,7 +283,7 @@ DFSPH_DENSITY = PassSpec(
     "dfsph_density_factor",
     _enabled,
     lambda sim: (
-        "poly6 density and the DFSPH factor α (mixed poly6/spiky gradients)"
+        "cubic-spline density (calibrated to ρ0 on the rest lattice) and the DFSPH factor α"
         + (", with solid boundary volumes" if sim.features.solids else "")
     ),
     _density,
