@@ -282,3 +282,27 @@ def test_density_calibration_matches_reference(ratio):
     mass = 1000.0 / poly6_lattice_sum(spacing, h)
     rho = c * mass * ref.w_cubic(np.linalg.norm(grid, axis=1), h).sum()
     assert rho == pytest.approx(1000.0, rel=1e-9)
+
+
+def test_default_bunny_scene_runs_with_dfsph_and_erodes(device):
+    """scenes/bunny_erosion.toml with ``solver = "dfsph"``, coarsened (fluid 0.05 m, bunny 0.03 m)
+    so that the wave reaches the bunny in 8 frames: the solves report each frame, the erosion
+    law reads a wall shear stress from DFSPH's flow and wears samples away, the state stays finite."""
+    import pathlib
+    import tomllib
+
+    data = tomllib.loads((pathlib.Path(__file__).parents[1] / "scenes" / "bunny_erosion.toml").read_text())
+    data.pop("output", None)
+    data.pop("render", None)
+    data["fluid"].update(solver="dfsph", spacing=0.05)
+    data["solid"][0]["spacing"] = 0.03
+    sim = Simulation(Scene(load_scene_config(data), device=device), device)
+    for _ in range(8):
+        sim.advance_frame()
+        assert sim.solver_stats is not None and sim.solver_stats["density"]["steps"] >= 1
+    solid = sim.state.phase.numpy() == SOLID
+    tau = sim.state.shear_stress.numpy()[solid]
+    assert np.isfinite(sim.state.velocities.numpy()).all() and np.isfinite(tau).all()
+    assert tau.max() > sim.config.solid[0].critical_stress  # the flow shears the bunny past τ_c
+    assert sim.state.remaining.numpy()[solid].min() < 1.0  # and wears it
+    assert sim.dt_limit != "acoustic"

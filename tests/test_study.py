@@ -170,6 +170,8 @@ def test_accuracy_command_runs_a_reduced_study_and_writes_its_report(tmp_path, m
         hydro_free=0.05,
         sample_counts=(1000,),
         blue_noise_counts=(1000,),
+        dfsph_dam=((0.04, 0.4),),
+        dfsph_hydro=((0.04, 0.4),),
     )
     monkeypatch.setattr(study.AccuracyPlan, "quick", staticmethod(lambda: tiny))
     monkeypatch.delenv("WARP_EROSION_DATA", raising=False)
@@ -188,10 +190,27 @@ def test_accuracy_command_runs_a_reduced_study_and_writes_its_report(tmp_path, m
     out = capsys.readouterr()
     assert code == 0, out.err
     saved = json.loads((tmp_path / "a.json").read_text())
-    (dam,) = saved["results"]["dam_break"]
+    dam, dam_dfsph = saved["results"]["dam_break"]
     assert dam["status"] == "ok" and dam["points"] >= 3 and math.isfinite(dam["mae"])
+    assert dam["solver"] == "wcsph" and dam_dfsph["solver"] == "dfsph"
+    assert dam_dfsph["status"] == "ok" and dam_dfsph["density_iterations"] >= 0
     report = (tmp_path / "accuracy.md").read_text(encoding="utf-8")
     assert "Martin & Moyce" in report and "<!-- study:cpu:begin -->" in report
+    # Rows by solver, WCSPH first; DFSPH's iterations in their column, its targets stated.
+    hydro_table = report[report.index("### Hydrostatic column") :]
+    wcsph_row, dfsph_row = (
+        line for line in hydro_table.splitlines() if line.startswith(("| wcsph", "| dfsph"))
+    )
+    assert wcsph_row.startswith("| wcsph") and dfsph_row.startswith("| dfsph")
+    assert wcsph_row.rstrip().endswith("| — |") and not dfsph_row.rstrip().endswith("| — |")
+    assert "- DFSPH (density error target mean ≤ 0.1%, max ≤ 1%): dam_break 0.04 m" in report
+
+
+def test_report_lists_rows_by_solver_wcsph_first():
+    from warp_erosion.study.report import by_solver
+
+    rows = [{"solver": "dfsph", "n": 0}, {"n": 1}, {"solver": "wcsph", "n": 2}, {"solver": "dfsph", "n": 3}]
+    assert [r["n"] for r in by_solver(rows)] == [1, 2, 0, 3]  # a row without a solver is WCSPH's
 
 
 def test_dam_break_front_within_0_3_of_martin_moyce_at_the_default_resolution(device):

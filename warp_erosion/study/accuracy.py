@@ -314,6 +314,10 @@ class AccuracyPlan:
     hydro_free: float = 0.6
     sample_counts: tuple[int, ...] = (10**3, 10**4, 10**5, 10**6, 10**7)
     blue_noise_counts: tuple[int, ...] = (10**3, 10**4, 10**5)
+    dfsph_dam: tuple[tuple[float, float], ...] = ((0.02, 0.4), (0.02, 0.2), (0.2 / 15, 0.4), (0.01, 0.4))
+    """(spacing, cfl) dam-break runs with ``[fluid] solver = "dfsph"`` (its CFL has no sound speed)."""
+    dfsph_hydro: tuple[tuple[float, float], ...] = ((0.02, 0.4), (0.01, 0.4))
+    """(spacing, cfl) hydrostatic-column runs with DFSPH."""
 
     @staticmethod
     def quick() -> AccuracyPlan:
@@ -328,6 +332,8 @@ class AccuracyPlan:
             hydro_free=0.3,
             sample_counts=(10**3, 10**4, 10**5),
             blue_noise_counts=(10**3, 10**4),
+            dfsph_dam=((0.02, 0.4),),
+            dfsph_hydro=((0.02, 0.4),),
         )
 
 
@@ -351,6 +357,21 @@ def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callab
                 cases.append(
                     ("hydrostatic", f"hydrostatic {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g}", run)
                 )
+    for spacing, cfl in plan.dfsph_dam:
+        run = functools.partial(
+            run_dam_break, spacing, cfl, t_end=plan.dam_t_end, reference=reference, solver="dfsph"
+        )
+        cases.append(("dam_break", f"dam_break   dfsph     spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
+    for spacing, cfl in plan.dfsph_hydro:
+        run = functools.partial(
+            run_hydrostatic,
+            spacing,
+            cfl,
+            relax_time=plan.hydro_relax,
+            free_time=plan.hydro_free,
+            solver="dfsph",
+        )
+        cases.append(("hydrostatic", f"hydrostatic dfsph     spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
     for method, counts in (("random", plan.sample_counts), ("blue_noise", plan.blue_noise_counts)):
         for count in counts:
             cases.append(

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from ..solver.timestep import SOLVERS
 from .metrics import spiky_gradient_moment
 from .stability import ENERGY_GAIN_LIMIT
 
@@ -53,13 +54,31 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join([line(header), "|" + "|".join("---" for _ in header) + "|", *map(line, rows)])
 
 
-_RUN_HEADER = ["EOS", "spacing [m]", "particles", "cfl", "dt [s]", "steps", "wall [s]"]
+_RUN_HEADER = ["solver", "EOS", "spacing [m]", "particles", "cfl", "dt [s]", "steps", "wall [s]"]
 """The leading columns of the dam-break and hydrostatic tables: the run's setting and cost."""
+
+
+def _solver(row: dict) -> str:
+    return row.get("solver", SOLVERS[0])
+
+
+def by_solver(rows: list[dict]) -> list[dict]:
+    """``rows`` grouped by solver in :data:`~warp_erosion.solver.timestep.SOLVERS` order (WCSPH
+    first), each group in its run order."""
+    return sorted(rows, key=lambda r: SOLVERS.index(_solver(r)))
+
+
+def _solves(r: dict) -> str:
+    """DFSPH's mean Jacobi iterations per step (density, divergence); "—" for WCSPH."""
+    if _solver(r) == SOLVERS[0] or not math.isfinite(r.get("density_iterations", math.nan)):
+        return "—"
+    return f"{r['density_iterations']:.1f}, {r['divergence_iterations']:.1f}"
 
 
 def _run_cells(r: dict) -> list[str]:
     """The cells under :data:`_RUN_HEADER` for one run."""
     return [
+        _solver(r),
         r["eos"],
         f"{r['spacing']:.3g}",
         str(r["particles"]),
@@ -73,7 +92,8 @@ def _run_cells(r: dict) -> list[str]:
 def _setting(row: dict) -> str:
     if row["case"] == "sampling":
         return f"{row['method']}, N = {row['count']:.0e}"
-    return f"{row['eos']}, spacing {row['spacing']:.3g} m, cfl {row['cfl']:g}"
+    solver = "" if _solver(row) == SOLVERS[0] else f"{_solver(row)}, "
+    return f"{solver}{row['eos']}, spacing {row['spacing']:.3g} m, cfl {row['cfl']:g}"
 
 
 def run_metadata(device: str, command: str) -> dict[str, str]:
@@ -103,7 +123,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
         *accuracy_findings(results),
         "",
     ]
-    dam = results["dam_break"]
+    dam = by_solver(results["dam_break"])
     out += [
         "### Dam break (Martin & Moyce 1952)",
         "",
@@ -119,6 +139,8 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
                 "Pareto",
                 "mean |Z - Z_finest|",
                 "Pareto (numerical)",
+                "compression mean / max",
+                "iterations/step",
             ],
             [
                 [
@@ -132,6 +154,8 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
                     "✓" if r["pareto"] else "",
                     "reference" if r.get("reference") else _fmt(r.get("self_error")),
                     "✓" if r.get("pareto_self") else "",
+                    f"{_fmt(r.get('density_mean'), '.2%')} / {_fmt(r.get('density_max'), '.2%')}",
+                    _solves(r),
                 ]
                 for r in dam
             ],
@@ -143,7 +167,7 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
         + _pareto_sentence(dam, "mean |Z - Z_finest|", "self_error", "pareto_self"),
         "",
     ]
-    hydro = results["hydrostatic"]
+    hydro = by_solver(results["hydrostatic"])
     moment = ", ".join(
         f"{spiky_gradient_moment(q):.3f} at h/spacing = {q:g}" for q in (1.2, 1.5, 2.0, 3.0, 4.0)
     )
@@ -157,9 +181,11 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
                 "p L2 (layer means)",
                 "p / p_ref",
                 "max |ρ/ρ0 - 1|",
+                "mean |ρ/ρ0 - 1|",
                 "height drift",
                 "v_max end [m/s]",
                 "Pareto",
+                "iterations/step",
             ],
             [
                 [
@@ -168,9 +194,11 @@ def accuracy_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
                     _fmt(r["profile_error"]),
                     _fmt(r.get("pressure_ratio"), ".3f"),
                     _fmt(r["density_error"], ".4f"),
+                    _fmt(r.get("density_mean"), ".4f"),
                     _fmt(r["height_drift"], "+.4f"),
                     _fmt(r["v_max"]),
                     "✓" if r["pareto"] else "",
+                    _solves(r),
                 ]
                 for r in hydro
             ],
@@ -215,7 +243,8 @@ def _spread(values: Iterable[float]) -> float:
 def accuracy_findings(results: dict[str, list[dict]]) -> list[str]:
     """Plain statements read off ``results`` (so they stay true when the study is rerun)."""
     out = []
-    dam = [r for r in results["dam_break"] if r["status"] == "ok"]
+    wcsph = SOLVERS[0]
+    dam = [r for r in results["dam_break"] if r["status"] == "ok" and _solver(r) == wcsph]
     if dam:
         by_spacing = {}
         for r in dam:
@@ -248,7 +277,8 @@ def accuracy_findings(results: dict[str, list[dict]]) -> list[str]:
             f"{cfl_spread:.3f} between cfl values, and between the two EOS by at most {eos_spread:.3f}; "
             "cfl = 1 is stable and the cheapest."
         )
-    hydro = [r for r in results["hydrostatic"] if r["status"] == "ok"]
+    out += _dfsph_findings(results)
+    hydro = [r for r in results["hydrostatic"] if r["status"] == "ok" and _solver(r) == wcsph]
     if hydro:
         ratio = np.mean([r.get("pressure_ratio", math.nan) for r in hydro])
         out.append(
@@ -283,6 +313,31 @@ def accuracy_findings(results: dict[str, list[dict]]) -> list[str]:
             "this measure; its point is the absence of clumps for splatting, not area accuracy."
         )
     return out
+
+
+def _dfsph_findings(results: dict[str, list[dict]]) -> list[str]:
+    """One statement on the incompressible solver's runs, if the study ran any: its density
+    errors (dam break: compression over the fluid, worst frame; column: over the interior)
+    and iterations, against the issue's targets (mean ≤ 0.1%, max ≤ 1%)."""
+    parts = []
+    for kind, mean_key, max_key in (
+        ("dam_break", "density_mean", "density_max"),
+        ("hydrostatic", "density_mean", "density_error"),
+    ):
+        for r in results[kind]:
+            if _solver(r) == SOLVERS[0]:
+                continue
+            if r["status"] != "ok":
+                parts.append(f"{kind} {r['spacing']:.3g} m, cfl {r['cfl']:g}: {r['status']}")
+                continue
+            met = r[mean_key] <= 0.001 and r[max_key] <= 0.01
+            parts.append(
+                f"{kind} {r['spacing']:.3g} m, cfl {r['cfl']:g}: mean {r[mean_key]:.2%}, max "
+                f"{r[max_key]:.2%} ({'met' if met else 'not met'}), {_solves(r)} iterations/step"
+            )
+    if not parts:
+        return []
+    return [f"- DFSPH (density error target mean ≤ 0.1%, max ≤ 1%): {'; '.join(parts)}."]
 
 
 def _pareto_sentence(rows: list[dict], metric: str, key: str = "error", flag: str = "pareto") -> str:
