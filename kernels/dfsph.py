@@ -106,7 +106,8 @@ class Solve:
 @functools.cache
 def advect_kernel(with_xsph: bool, walls: str = "none"):
     """``x += (v + v_xsph) Δt`` of fluid particles (DFSPH's position update, symplectic Euler),
-    the wall projection of the WCSPH position kernel, and every particle's grid cell."""
+    the wall projection of the WCSPH position kernel onto the box shrunk by ``margin`` [m] on
+    each side (passes/dfsph.py's WALL_MARGIN), and every particle's grid cell."""
     with_walls, floor_only = wall_mode(walls)
 
     @wp.kernel(module="unique")
@@ -114,6 +115,7 @@ def advect_kernel(with_xsph: bool, walls: str = "none"):
         model: Model,
         grid: CellGrid,
         dt: float,
+        margin: float,
         state: State,
         cell_keys_out: wp.array(dtype=wp.int32),
         cell_ranks_out: wp.array(dtype=wp.int32),
@@ -128,8 +130,9 @@ def advect_kernel(with_xsph: bool, walls: str = "none"):
                 v_move = v + state.xsph_velocity[i]
             x = x + v_move * dt
             if wp.static(with_walls):
+                inset = wp.vec3(margin)
                 moved = wp.static(wall_projection(floor_only))(
-                    x, v, model.lower, model.upper, model.restitution
+                    x, v, model.lower + inset, model.upper - inset, model.restitution
                 )
                 x = moved.x
                 state.velocities[i] = moved.v

@@ -306,3 +306,44 @@ def test_default_bunny_scene_runs_with_dfsph_and_erodes(device):
     assert tau.max() > sim.config.solid[0].critical_stress  # the flow shears the bunny past τ_c
     assert sim.state.remaining.numpy()[solid].min() < 1.0  # and wears it
     assert sim.dt_limit != "acoustic"
+
+
+def test_dfsph_step_is_bound_by_its_cfl_length_not_the_sound_speed():
+    """DFSPH: dt ≤ cfl × DFSPH_CFL_LENGTH × h / v_max (no acoustic term); WCSPH keeps its own."""
+    from warp_erosion.solver.timestep import DFSPH_CFL_LENGTH, step_limits
+
+    common = dict(
+        smoothing_length=0.04,
+        sound_speed=25.0,
+        max_speed=2.0,
+        max_acceleration=0.0,
+        viscosity=0.0,
+        rest_density=1000.0,
+        surface_tension=0.0,
+    )
+    bound, name = step_limits(**common, solver="dfsph").bound(0.4)
+    assert name == "cfl" and bound == pytest.approx(0.4 * DFSPH_CFL_LENGTH * 0.04 / 2.0)
+    bound, name = step_limits(**common).bound(0.4)
+    assert name == "acoustic" and bound == pytest.approx(0.4 * 0.04 / 27.0)
+
+
+def test_wall_projection_puts_a_particle_a_quarter_spacing_inside(device):
+    """A lone particle driven through the floor ends WALL_MARGIN spacings above it, its normal
+    velocity reflected with the restitution (0.5 here), its tangential velocity kept."""
+    from warp_erosion.passes.dfsph import WALL_MARGIN
+
+    data = copy.deepcopy(BASE)
+    data["domain"].update(walls="box", restitution=0.5)
+    data["fluid"]["viscosity"] = 0.0
+    scene = Scene(load_scene_config(data), device=device)
+    scene.particles = ParticleSet(
+        np.array([[0.3, -0.99, 0.2]]), np.array([[0.5, -10.0, 0.0]]), np.array([0.1]), np.array([FLUID])
+    )
+    sim = Simulation(scene, device)
+    sim.use_graph = False
+    sim.step()  # 10 m/s × 2 ms = 2 cm: through the floor at y = -1
+    x, v = sim.state.positions.numpy()[0], sim.state.velocities.numpy()[0]
+    assert x[1] == pytest.approx(-1.0 + WALL_MARGIN * SPACING, abs=1e-6)
+    assert x[0] == pytest.approx(0.3 + 0.5 * sim.dt, abs=1e-6)
+    g = abs(sim.config.simulation.gravity[1])
+    assert v[1] == pytest.approx(5.0 - g * sim.dt, rel=1e-4) and v[0] == pytest.approx(0.5, rel=1e-5)

@@ -184,20 +184,22 @@ class FluidConfig:
         "wcsph",
         'Pressure solver: "wcsph", weakly compressible SPH with the equation of state `eos` and a '
         'step bound by the sound speed; "dfsph", divergence-free SPH (Bender & Koschier 2017), '
-        "an incompressible solver whose step is bound by CFL, viscosity and forces only (no "
-        "acoustic limit; `eos`, `sound_speed`, `stiffness` and `artificial_viscosity` then unused).",
+        "an incompressible solver with the cubic B-spline kernel whose step is bound by CFL (a "
+        "particle moves at most cfl × h/4 a step), viscosity and forces only (no acoustic limit; "
+        "`eos`, `sound_speed`, `stiffness` and `artificial_viscosity` then unused).",
     )
     density_error: float = param(
         0.001,
         'DFSPH (`solver = "dfsph"`): the constant-density solve iterates until the average '
-        "predicted compression mean(max(ρ*/ρ0 - 1, 0)) is at most this (0.001: 0.1%).",
+        "predicted compression mean(max(ρ*/ρ0 - 1, 0)) is at most this (0.001: 0.1%) and no "
+        "particle's is above 10 times this.",
         "",
         gt=0,
         le=0.5,
     )
     divergence_error: float = param(
         0.001,
-        'DFSPH: the divergence-free solve iterates until the average density change over one '
+        "DFSPH: the divergence-free solve iterates until the average density change over one "
         "step, mean(max(Dρ/Dt, 0)) Δt/ρ0, is at most this (the paper's 0.1% scaled by the step).",
         "",
         gt=0,

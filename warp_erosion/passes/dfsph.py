@@ -44,6 +44,17 @@ h = 2 spacings: a truncated kernel at a free surface or a splash reads a diverge
 missing neighbours would cancel)."""
 
 
+WALL_MARGIN = 0.25
+"""DFSPH's wall projection puts a particle that crossed a wall back a quarter spacing inside
+(WCSPH's: onto the plane). On the plane a particle coincides with its own wall image, which adds
+W(0) to its density (+32% a wall with the cubic kernel) while ∇W(0) = 0 gives the solve no
+direction to push it: it stays pressed until it moves off and its stored κ kicks it. Measured on
+the stability study's DFSPH cases (CPU): with the margin the small dam break, water viscosity,
+surface tension and the 20 m/s impact end stable (energy gain ≤ 0.53%) instead of gaining
+2.9–10% or blowing up; half a spacing pins the first layer and compresses the second (7% on the
+0.02 m dam break)."""
+
+
 def lattice_sums(spacing: float, h: float) -> tuple[float, float, int]:
     """(Σ W_poly6, Σ W_cubic, neighbours) over an infinite cubic lattice of ``spacing`` within
     ``h`` of the origin (the origin in both sums, not among the neighbours), float64."""
@@ -103,7 +114,18 @@ def _advect(ws) -> None:
     g.begin()
     kernel = k_dfsph.advect_kernel(f.xsph, f.walls)
     ws.launch(
-        "dfsph_advect", kernel, [ws.model, ws.grid, ws.dt, ws.state.struct, g.keys, g.ranks, g.cell_counts]
+        "dfsph_advect",
+        kernel,
+        [
+            ws.model,
+            ws.grid,
+            ws.dt,
+            WALL_MARGIN * ws.config.fluid.spacing,
+            ws.state.struct,
+            g.keys,
+            g.ranks,
+            g.cell_counts,
+        ],
     )
 
 

@@ -59,6 +59,14 @@ DFSPH_VISCOUS_STEP_FACTOR = 1.0 / 15.0
 """The same bound for DFSPH, whose viscosity is a forward-Euler update ``v* = v + Δt a_v(v)``
 (eigenvalue ``1 − λΔt``, stable for ``Δt ≤ 2/λ_max``): twice the Verlet step's, ``h²/(15 ν)``."""
 
+DFSPH_CFL_LENGTH = 0.25
+"""DFSPH's CFL length in units of h: ``dt ≤ cfl × 0.25 h / v_max``, so that at the default
+cfl 0.4 a particle moves at most 0.1 h (0.2 spacings at h = 2 spacings) a step, SPlisHSPlasH's
+default (0.5 × 0.4 × the particle diameter). The constant-density solve predicts ρ to first
+order in Δt; measured on the dam break (0.02 m, CPU) the realised max compression was 3.5% at
+0.4 h a step, 2.9% at 0.2 h and 1.0% at 0.1 h (the predicted one ≤ 1% in all), and the
+solves' iterations fell from 6.5 + 2.6 to 1.3 + 0.8 a step, so the shorter step costs little."""
+
 SOLVERS = ("wcsph", "dfsph")
 """The pressure solvers (``[fluid].solver``), WCSPH first (the default)."""
 
@@ -77,8 +85,8 @@ class StepLimits:
     surface_tension: float
     """``sqrt(ρ0 h³ / (2π σ))``: capillary-wave limit."""
     advective: float = math.inf
-    """``h / v_max`` (times CFL): the CFL limit of an incompressible solver (DFSPH), which has
-    no sound speed; a particle moves at most ``cfl × h`` in a step."""
+    """``DFSPH_CFL_LENGTH × h / v_max`` (times CFL): the CFL limit of an incompressible solver
+    (DFSPH), which has no sound speed; a particle moves at most ``cfl × h/4`` in a step."""
     solver: str = "wcsph"
     """"wcsph": the acoustic limit holds; "dfsph": the advective one instead."""
 
@@ -123,7 +131,7 @@ def step_limits(
         surface_tension=(
             math.sqrt(rest_density * h**3 / (2 * math.pi * surface_tension)) if surface_tension > 0 else inf
         ),
-        advective=h / max_speed if max_speed > 0 else inf,
+        advective=DFSPH_CFL_LENGTH * h / max_speed if max_speed > 0 else inf,
         solver=solver,
     )
 
