@@ -1,14 +1,18 @@
 """Divergence-free SPH (Bender & Koschier 2015, 2017): the kernels of its two pressure solves.
 
-Units are relative: θ_i = ρ_i/ρ0, a neighbour's volume V_j = m_j/ρ0 (a solid sample's Akinci
-V_b = Ψ_b/ρ0). A step (passes/dfsph.py) is
+Units are relative: θ_i = ρ_i/ρ0, a neighbour's volume V_j = c m_j/ρ0 (a solid sample's Akinci
+V_b = c Ψ_b/ρ0; c below). A step (passes/dfsph.py) is
 
 1. ``x += v Δt`` (:func:`advect_kernel`), the neighbour grid, the packed gather;
 2. θ_i and the factor α_i (:func:`density_factor_kernel`, 2017 eq. 11; kernels below);
-3. the divergence-free solve: Jacobi iterations on v until mean(max(Dθ/Dt, 0)) Δt ≤ η_v;
+3. the divergence-free solve: Jacobi iterations on v until mean(max(Dθ/Dt, 0)) Δt ≤ η_v
+   (particles with fewer than ``min_support`` neighbours left out: a free surface's truncated
+   kernel reads a divergence that is not there);
 4. non-pressure accelerations (the WCSPH force kernel with the pressure terms at zero), ``v* = v + a Δt``;
 5. the constant-density solve: Jacobi iterations on v* until mean(max(θ*_i − 1, 0)) ≤ η,
    θ*_i = θ_i + Δt Dθ_i/Dt (2017 eq. 9).
+
+Both solves also iterate while one particle's source exceeds :data:`MAX_ERROR_FACTOR` × η.
 
 One Jacobi iteration of either solve is two neighbour loops: :func:`predict_kernel` computes the
 source s_i (θ*_i − 1, or Δt Dθ_i/Dt, clamped at 0 as the paper does, so that the solve only
@@ -17,13 +21,16 @@ pushes) and the stiffness ``κ_i = s_i α_i / Δt²`` (2017 eqs. 12, 15), and su
 wall images, eq. 13) and ``v_i -= Δt Σ_b V_b κ_i ∇W_ib`` (solid samples: the pressure mirrored
 onto the boundary, Akinci 2012 as in the paper's §4.3). κ has units m²/s²; p = ρ0 κ.
 
-**Kernels.** θ_i is the poly6 sum of the WCSPH solver (so that the density error means the same
-for both solvers); the solves' rate Dθ/Dt and pressure acceleration both use ∇W_spiky, as the
-WCSPH force does. One gradient for both makes the solve's matrix ``D G`` symmetric positive
-semi-definite (``D`` the divergence, ``G = Dᵀ`` the gradient), which Jacobi needs. Measured on a
-hydrostatic column (spacing 0.01 m, CPU): the exact rate of the poly6 density (∇W_poly6) with the
-spiky pressure kept the column boiling at 1.2 m/s; ∇W_poly6 for both blew up (its gradient
-vanishes at r → 0 and lets particles clump); spiky for both settled (0.26 m/s after 0.1 s).
+**Kernels.** One kernel for ρ, α and every ∇W, the cubic B-spline (smoothing.w_cubic), as
+Bender & Koschier and SPlisHSPlasH use: the solve's prediction θ_i + Δt Σ_j V_j (v_i − v_j)·∇W_ij
+is then the first-order change of the density it corrects, and one gradient for the divergence
+and the pressure makes the solve's matrix ``D G`` symmetric positive semi-definite (``D`` the
+divergence, ``G = Dᵀ``), which Jacobi needs. ρ_i = c Σ_j m_j W_ij with ``c = Σ_lattice W_poly6 /
+Σ_lattice W_cubic`` (``Solve.density_scale``, 1.0098 at h = 2 spacings), since the particle mass
+makes the poly6 sum of the rest lattice read ρ0. Measured on a hydrostatic column (0.01 m, CPU):
+the first version's poly6 density with spiky solves left a max error of 10%, the cubic kernel
+(with the per-particle test below) 0.93%; poly6 for ρ and solves blew up (its gradient peaks at
+0.45 h, near the nearest neighbour at 0.5 h, and lets particles clump).
 A κ_i alone changes θ*_i by −Δt² κ_i a_ii with ``a_ii = |g_i|² + Σ_j V_i V_j |∇W_ij|²``,
 ``g_i = Σ_j V_j ∇W_ij`` over every neighbour (fluid, wall images, solids), the second sum over
 fluid neighbours and their images; α_i = 1/a_ii (0 where a_ii vanishes: a lone particle).
@@ -578,7 +585,10 @@ def predict_velocity(grid: CellGrid, packed: Packed, dt: float, accelerations: w
 @wp.kernel
 def write_velocities(grid: CellGrid, packed: Packed, dt: float, state: State):
     """The solved velocities back into the state; a = (v_new − v_old)/Δt, the step's whole
-    acceleration (the force limit of the time step and the stability check read it)."""
+    acceleration (the force limit of the time step and the stability check read it). Measured:
+    with the non-pressure acceleration instead (the pressure as a constraint that does not bound
+    Δt, as in SPlisHSPlasH) the impacts ran at longer steps and the 0.02 m dam break's max
+    compression rose from 1.3% to 5.6% (front MAE 0.21 → 0.30)."""
     k = wp.tid()
     m4 = packed.motion[k]
     i = grid.order[k]

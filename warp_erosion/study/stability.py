@@ -184,7 +184,7 @@ meaning for an incompressible solver, whose step has no acoustic limit)."""
 
 DFSPH_GAINS_ENERGY = {
     "fixed dt = 0.01 s, far above the bound": (
-        "a fixed step ~5× DFSPH's CFL bound (warned): the solves' first-order density prediction "
+        "a fixed step 7× DFSPH's CFL bound (warned): the solves' first-order density prediction "
         "fails at impacts"
     ),
     "single particle falling onto the floor": (
