@@ -12,7 +12,10 @@ V_b = c Ψ_b/ρ0; c below). A step (passes/dfsph.py) is
 5. the constant-density solve: Jacobi iterations on v* until mean(max(θ*_i − 1, 0)) ≤ η,
    θ*_i = θ_i + Δt Dθ_i/Dt (2017 eq. 9).
 
-Both solves also iterate while one particle's source exceeds :data:`MAX_ERROR_FACTOR` × η.
+Both means run over the fluid particles with at least ``min_support`` neighbours (a free
+surface's read 0 and would dilute the mean: on a hydrostatic column at 0.02 m the interior's
+mean error fell from 0.14% to 0.13%, the 0.02 m dam break's max compression from 1.3% to 1.0%),
+and both solves also iterate while one particle's source exceeds :data:`MAX_ERROR_FACTOR` × η.
 
 One Jacobi iteration of either solve is two neighbour loops: :func:`predict_kernel` computes the
 source s_i (θ*_i − 1, or Δt Dθ_i/Dt, clamped at 0 as the paper does, so that the solve only
@@ -93,7 +96,8 @@ class Solve:
     kappa_sum: wp.array(dtype=float)
     """κ applied so far in this solve [m²/s²] (the next step's warm start)."""
     residual: wp.array(dtype=float)
-    """[3 m : 3 m + 3]: Σ s_i, the fluid count and max s_i of the last prediction of solve m."""
+    """[3 m : 3 m + 3]: Σ s_i and the count over fluid particles with a full neighbourhood
+    (support ≥ ``min_support``), and max s_i over all fluid, of the last prediction of solve m."""
     predictions: wp.array(dtype=wp.int32)
     """[m]: predictions made in the current solve m (iterations + 1)."""
     condition: wp.array(dtype=wp.int32)
@@ -391,6 +395,8 @@ def predict_kernel(walls: str, mode: int):
         block, lane = wp.tid()
         k = block * wp.block_dim() + lane
         source = float(0.0)
+        kappa = float(0.0)
+        inner = float(0.0)  # the source of a particle with a full neighbourhood (the mean's)
         fluid = float(0.0)
         if k < packed.points.shape[0]:
             if int(packed.motion[k][3]) == FLUID:
@@ -407,10 +413,12 @@ def predict_kernel(walls: str, mode: int):
                 if not (wp.isfinite(source) and wp.isfinite(kappa)):
                     source = 0.0
                     kappa = 0.0
-                fluid = 1.0
+                if solve.support[k] >= solve.min_support:
+                    fluid = 1.0
+                    inner = source
             t = packed.terms[k]
             packed.terms[k] = wp.vec2(kappa, t[1])
-        total = wp.tile_sum(wp.tile(source))
+        total = wp.tile_sum(wp.tile(inner))
         counted = wp.tile_sum(wp.tile(fluid))
         largest = wp.tile_max(wp.tile(source))
         if lane == 0 and accumulate != 0:

@@ -18,7 +18,8 @@ c = Σ_lattice W_poly6 / Σ_lattice W_cubic at the scene's spacing and h):
 5. density solve on v*: s_i = max(θ_i + Δt Dθ_i/Dt − 1, 0).
 
 Each solve: κ⁰_i = ω κ_prev,i where the first source is positive (else 0), applied; then
-predict s, test mean(s) over F ≤ tol and max(s) ≤ 10 tol, or iterations ≥ cap, else
+predict s, test mean(s) over the fluid particles with at least the minimum support ≤ tol and
+max(s) over all of F ≤ 10 tol, or iterations ≥ cap, else
 κ_i = s_i α_i/Δt² and
 v_i −= Δt [Σ_{j∈F} V_j (κ_i + κ_j) ∇W_ij + Σ_{b∈S} V_b κ_i ∇W_ib]. The applied κ summed is the
 next warm start (the density solve's as p = ρ0 κ).
@@ -121,7 +122,8 @@ def dfsph_step(
     diag = np.einsum("ik,ik->i", g, g) + self_sum
     alpha = np.where(diag > 1e-6 / h**2, 1.0 / np.where(diag > 0, diag, 1.0), 0.0)
     alpha[~fluid] = 0.0
-    n_fluid = max(int(fluid.sum()), 1)
+    full = fluid & ~deficient  # the mean runs over fluid particles with a full neighbourhood
+    n_full = max(int(full.sum()), 1)
 
     def rate(vel):
         vv = np.where(fluid[:, None], vel, 0.0)
@@ -142,7 +144,7 @@ def dfsph_step(
         iterations = 0
         while True:
             s = np.where(fluid, source_of(vel), 0.0)
-            mean = s.sum() / n_fluid
+            mean = s[full].sum() / n_full
             if (mean <= tol and s.max() <= MAX_ERROR_FACTOR * tol) or iterations >= cap:
                 return vel, applied, iterations, mean
             kappa = s * alpha / dt**2

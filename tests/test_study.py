@@ -324,6 +324,8 @@ def test_parallel_study_gives_the_serial_results(monkeypatch):
         hydro_free=0.05,
         sample_counts=(500,),
         blue_noise_counts=(),
+        dfsph_dam=((0.04, 0.4),),
+        dfsph_hydro=(),
     )
     run_all = _parallel_runner(argparse.Namespace(workers=2, address=None), "cpu")
     serial = study.accuracy_study("cpu", tiny, progress=lambda line: None)
