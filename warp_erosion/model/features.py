@@ -47,6 +47,8 @@ class Features:
     """Some ``[[sink]]``: the sink pass, and inactive slots kept out of the neighbour grid."""
     moving: bool = False
     """Some ``[[solid]]`` has a motion: the motion pass, solids' velocities in the force terms."""
+    solver: str = "wcsph"
+    """``[fluid].solver``: "wcsph" (the EOS passes) or "dfsph" (the divergence-free passes)."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
@@ -60,6 +62,16 @@ class Features:
         grid parks inactive slots in a cell of their own that no query visits."""
         return self.emitters or self.sinks
 
+    @property
+    def wcsph(self) -> bool:
+        """The weakly compressible solver's passes run (equation of state, Verlet)."""
+        return self.solver == "wcsph"
+
+    @property
+    def dfsph(self) -> bool:
+        """The divergence-free solver's passes run (passes/dfsph.py)."""
+        return self.solver == "dfsph"
+
     @classmethod
     def of(cls, scene) -> Features:
         cfg = scene.config
@@ -69,7 +81,8 @@ class Features:
             solids=solids,
             erosion=any(obj.erodible for obj in scene.solids),
             viscosity=fluid.viscosity > 0.0 or solids,
-            artificial_viscosity=fluid.artificial_viscosity > 0.0,
+            # Monaghan's term damps acoustic noise: DFSPH has no sound speed, and none of it.
+            artificial_viscosity=fluid.artificial_viscosity > 0.0 and fluid.solver == "wcsph",
             surface_tension=fluid.surface_tension > 0.0,
             xsph=fluid.xsph > 0.0,
             walls=cfg.domain.walls,
@@ -88,5 +101,6 @@ class Features:
             emitters=bool(cfg.emitter),
             sinks=bool(cfg.sink),
             moving=any(s.motion.type != "none" for s in cfg.solid),
+            solver=fluid.solver,
             config=cfg,
         )

@@ -9,8 +9,14 @@
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
                  fluid_in_solids, emission_report, surface_meshes
     check        stability_check
+
+The WCSPH passes (integrate_positions, density_pressure, fluid_forces, integrate_velocities)
+run with ``[fluid] solver = "wcsph"``; with "dfsph" the DFSPH passes (dfsph.py) run instead:
+step: xsph, dfsph_advect (walls fused), neighbour_grid, gather, dfsph_density,
+dfsph_divergence, dfsph_forces, surface_tension, dfsph_pressure, erosion.
 """
 
+from .dfsph import DFSPH_ADVECT, DFSPH_DENSITY, DFSPH_DIVERGENCE, DFSPH_FORCES, DFSPH_PRESSURE
 from .erosion import DETACH, EROSION, EROSION_FLUSH, EXPOSURE
 from .fidelity import GRADIENT_CORRECTION, SURFACE_NORMALS
 from .frame import FLUID_IN_SOLIDS, REORDER, STABILITY_CHECK
@@ -36,6 +42,7 @@ PIPELINE = (
     MOVE_SOLIDS,
     XSPH,
     INTEGRATE_POSITIONS,
+    DFSPH_ADVECT,
     WALLS,
     NEIGHBOUR_GRID,
     EROSION_FLUSH,
@@ -44,9 +51,13 @@ PIPELINE = (
     GATHER,
     DENSITY_PRESSURE,
     GRADIENT_CORRECTION,
+    DFSPH_DENSITY,
+    DFSPH_DIVERGENCE,
     FLUID_FORCES,
+    DFSPH_FORCES,
     SURFACE_NORMALS,
     SURFACE_TENSION,
+    DFSPH_PRESSURE,
     INTEGRATE_VELOCITIES,
     EROSION,
     EXPOSURE,

@@ -36,6 +36,7 @@ def run_dam_break(
     t_end: float = 3.4,
     reference: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
     no_slip: str = "none",
+    solver: str = "wcsph",
 ) -> dict:
     """One dam-break run up to dimensionless time ``t_end``, its front errors and wall time.
 
@@ -44,7 +45,7 @@ def run_dam_break(
     ``no_slip = "floor"`` runs it with a no-slip floor (``[domain].no_slip``).
     """
     reference = load_martin_moyce() if reference is None else reference
-    scene = dam_break_scene(spacing, cfl, eos, no_slip=no_slip)
+    scene = dam_break_scene(spacing, cfl, eos, no_slip=no_slip, solver=solver)
     sim = study_simulation(scene, device)
     cfg = sim.config
     block = cfg.fluid.block[0]
@@ -58,6 +59,7 @@ def run_dam_break(
     x0 = sim.positions()
     t_sim, z_front, z_max = [0.0], [surge_front(x0, s, floor, back) / a], [float(x0[:, 0].max() - back) / a]
     dts, status = [sim.dt], "ok"
+    compression, solves = [], []
     sync_device(device)
     start = time.perf_counter()
     try:
@@ -68,6 +70,9 @@ def run_dam_break(
             z_front.append(surge_front(x, s, floor, back) / a)
             z_max.append(float(x[:, 0].max() - back) / a)
             dts.append(sim.dt)
+            compression.append(compression_errors(sim))
+            if sim.solver_stats:
+                solves.append(sim.solver_stats)
     except SimulationBlowUp as exc:
         status = f"blew up at step {exc.step}"
     sync_device(device)
@@ -80,7 +85,8 @@ def run_dam_break(
         errors_max = {k: (math.nan if k != "points" else v) for k, v in errors_max.items()}
     return {
         "case": "dam_break",
-        "eos": eos,
+        "solver": solver,
+        "eos": eos if solver == "wcsph" else "-",
         "no_slip": no_slip,
         "spacing": s,
         "cfl": cfg.simulation.cfl,
@@ -98,10 +104,34 @@ def run_dam_break(
         "points": errors["points"],
         "mae_max_x": errors_max["mae"],
         "z_limit": z_limit,
+        "density_mean": max((c[0] for c in compression), default=math.nan),
+        "density_max": max((c[1] for c in compression), default=math.nan),
+        **solve_summary(solves),
         "status": status,
         "T": t_arr.tolist(),
         "Z": z_front,
     }
+
+
+def compression_errors(sim: Simulation) -> tuple[float, float]:
+    """(mean, max) over the fluid of the compression max(ρ/ρ0 - 1, 0): the density error an
+    incompressible solver bounds (a free surface's truncated kernel reads ρ < ρ0 by itself)."""
+    rho = sim.density().astype(np.float64) / sim.config.fluid.rest_density
+    if rho.size == 0:
+        return 0.0, 0.0
+    excess = np.maximum(rho - 1.0, 0.0)
+    return float(excess.mean()), float(excess.max())
+
+
+def solve_summary(frames: list[dict]) -> dict[str, float]:
+    """DFSPH iterations per step over a run's frames (mean of the frames' means, and the most),
+    each solve; NaN for a WCSPH run."""
+    out = {}
+    for name in ("density", "divergence"):
+        means = [f[name]["iterations"] for f in frames]
+        out[f"{name}_iterations"] = float(np.mean(means)) if means else math.nan
+        out[f"{name}_iterations_max"] = max((f[name]["max_iterations"] for f in frames), default=math.nan)
+    return out
 
 
 def _top_layer_height(y: np.ndarray, count: int, spacing: float) -> float:
@@ -121,6 +151,7 @@ def run_hydrostatic(
     height: float = 0.3,
     sound_speed: float = 25.0,
     gradient_correction: str = "none",
+    solver: str = "wcsph",
 ) -> dict:
     """A hydrostatic column: relax, run free, then measure against p = ρ0 g (H - y);
     ``gradient_correction`` ("none", "bonet_lok") is the scene's ``[fluid].gradient_correction``.
@@ -140,10 +171,17 @@ def run_hydrostatic(
     through the interior pressures over ρ0 g (1 = exact, independent of where H is read);
     ``density_error`` max |ρ/ρ0 - 1| (max over
     snapshots); ``height_drift`` (H - H0)/H0 at the end, the volume drift (the box fixes the
-    cross-section); ``v_max`` the largest speed seen in the snapshots.
+    cross-section); ``v_max`` the largest speed seen in the snapshots; ``density_mean`` the mean
+    |ρ/ρ0 - 1| over the interior (mean over snapshots).
     """
     scene = hydrostatic_scene(
-        spacing, cfl, eos, height=height, sound_speed=sound_speed, gradient_correction=gradient_correction
+        spacing,
+        cfl,
+        eos,
+        height=height,
+        sound_speed=sound_speed,
+        gradient_correction=gradient_correction,
+        solver=solver,
     )
     sim = study_simulation(scene, device)
     cfg = sim.config
@@ -154,13 +192,15 @@ def run_hydrostatic(
     free_frames = round(free_time * cfg.simulation.fps)
     every = max(1, round(HYDROSTATIC_SNAPSHOT_INTERVAL * cfg.simulation.fps))
     status = "ok"
-    dts, snapshots = [], []
+    dts, snapshots, solves = [], [], []
     sync_device(device)
     start = time.perf_counter()
     try:
         for frame in range(relax_frames + free_frames):
             sim.advance_frame()
             dts.append(sim.dt)
+            if sim.solver_stats and frame >= relax_frames:
+                solves.append(sim.solver_stats)
             if frame < relax_frames:
                 v = sim.state.velocities.numpy()
                 v *= math.exp(-sim.frame_dt / RELAX_TIME_CONSTANT)
@@ -176,7 +216,8 @@ def run_hydrostatic(
     wall = time.perf_counter() - start
     row = {
         "case": "hydrostatic",
-        "eos": eos,
+        "solver": solver,
+        "eos": eos if solver == "wcsph" else "-",
         "correction": gradient_correction,
         "spacing": spacing,
         "cfl": cfg.simulation.cfl,
@@ -188,6 +229,7 @@ def run_hydrostatic(
         "wall_s": wall,
         "status": status,
         "snapshots": len(snapshots),
+        **solve_summary(solves),
     }
     keys = (
         "error",
@@ -195,6 +237,7 @@ def run_hydrostatic(
         "pressure_ratio",
         "pressure_slope",
         "density_error",
+        "density_mean",
         "height_drift",
         "v_max",
     )
@@ -207,6 +250,7 @@ def run_hydrostatic(
         "pressure_ratio": float(table["pressure_ratio"].mean()),
         "pressure_slope": float(table["pressure_slope"].mean()),
         "density_error": float(table["density_error"].max()),
+        "density_mean": float(table["density_mean"].mean()),
         "height_drift": float(table["height_drift"][-1] / h0 - 1.0),
         "v_max": float(table["v_max"].max()),
     }
@@ -230,6 +274,7 @@ def _hydrostatic_errors(sim: Simulation, top_count: int, spacing: float) -> dict
         "pressure_ratio": float(pi.sum() / ri.sum()),
         "pressure_slope": float(-np.polyfit(y[interior], pi, 1)[0] / (rho0 * g)),
         "density_error": float(np.max(np.abs(rho[interior] / rho0 - 1.0))),
+        "density_mean": float(np.mean(np.abs(rho[interior] / rho0 - 1.0))),
         "height_drift": surface,
         "v_max": float(np.linalg.norm(sim.velocities(), axis=1).max()),
     }
@@ -292,6 +337,10 @@ class AccuracyPlan:
     """(spacing, cfl) runs with a no-slip floor (Tait), beside the free-slip ones."""
     sample_counts: tuple[int, ...] = (10**3, 10**4, 10**5, 10**6, 10**7)
     blue_noise_counts: tuple[int, ...] = (10**3, 10**4, 10**5)
+    dfsph_dam: tuple[tuple[float, float], ...] = ((0.02, 0.4), (0.02, 0.2), (0.2 / 15, 0.4), (0.01, 0.4))
+    """(spacing, cfl) dam-break runs with ``[fluid] solver = "dfsph"`` (its CFL has no sound speed)."""
+    dfsph_hydro: tuple[tuple[float, float], ...] = ((0.02, 0.4), (0.01, 0.4))
+    """(spacing, cfl) hydrostatic-column runs with DFSPH."""
 
     @staticmethod
     def quick() -> AccuracyPlan:
@@ -307,6 +356,8 @@ class AccuracyPlan:
             dam_no_slip=((0.02, 1.0),),
             sample_counts=(10**3, 10**4, 10**5),
             blue_noise_counts=(10**3, 10**4),
+            dfsph_dam=((0.02, 0.4),),
+            dfsph_hydro=((0.02, 0.4),),
         )
 
 
@@ -343,6 +394,21 @@ def accuracy_cases(plan: AccuracyPlan, reference) -> list[tuple[str, str, Callab
                     )
                     name = f"hydrostatic {eos:9s} spacing {spacing:<6.3g} cfl {cfl:<5g} ∇W {correction}"
                     cases.append(("hydrostatic", name, run))
+    for spacing, cfl in plan.dfsph_dam:
+        run = functools.partial(
+            run_dam_break, spacing, cfl, t_end=plan.dam_t_end, reference=reference, solver="dfsph"
+        )
+        cases.append(("dam_break", f"dam_break   dfsph     spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
+    for spacing, cfl in plan.dfsph_hydro:
+        run = functools.partial(
+            run_hydrostatic,
+            spacing,
+            cfl,
+            relax_time=plan.hydro_relax,
+            free_time=plan.hydro_free,
+            solver="dfsph",
+        )
+        cases.append(("hydrostatic", f"hydrostatic dfsph     spacing {spacing:<6.3g} cfl {cfl:<5g}", run))
     for method, counts in (("random", plan.sample_counts), ("blue_noise", plan.blue_noise_counts)):
         for count in counts:
             cases.append(

@@ -1,0 +1,349 @@
+"""DFSPH (``[fluid] solver = "dfsph"``): steps against the float64 reference of both solves
+(tests/reference_dfsph.py), the residual converging below tolerance, the plan, and bad keys."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from warp_erosion.config import SceneError, load_scene_config
+from warp_erosion.model import FLUID, SOLID, ParticleSet
+from warp_erosion.passes.dfsph import read_stats
+from warp_erosion.scene import Scene
+from warp_erosion.solver import Simulation
+
+try:
+    from . import reference_dfsph as ref
+except ImportError:  # pragma: no cover - depends on how pytest imports the file
+    import reference_dfsph as ref
+
+SPACING = 0.05
+BASE = {
+    "simulation": {"fps": 50, "time_step": 0.002},
+    "domain": {"lower": [-1.0, -1.0, -1.0], "upper": [1.0, 1.0, 1.0], "walls": "none"},
+    "fluid": {
+        "solver": "dfsph",
+        "spacing": SPACING,
+        "viscosity": 0.05,
+        "block": [{"lower": [0.0, 0.0, 0.0], "upper": [0.1, 0.1, 0.1]}],
+    },
+}
+
+
+def _random_set(rng, fluid_count=48, solid_count=16) -> ParticleSet:
+    """A jittered cluster (a coincident pair, a lone particle far off) above a patch of solid
+    samples, with random velocities."""
+    x = rng.uniform(0.0, 0.15, size=(fluid_count, 3))  # ~1.7 × the lattice's density
+    x[1] = x[0]  # coincident
+    x[2] = [0.8, 0.8, 0.8]  # alone
+    v = rng.normal(scale=0.3, size=(fluid_count, 3)) - 2.0 * (x - 0.075)  # converging
+    solid = np.column_stack(
+        [
+            rng.uniform(0.0, 0.15, solid_count),
+            np.full(solid_count, -0.03),
+            rng.uniform(0.0, 0.15, solid_count),
+        ]
+    )
+    mass0 = 1000.0 * SPACING**3
+    mass = np.concatenate([mass0 * rng.uniform(0.8, 1.2, fluid_count), np.full(solid_count, mass0)])
+    phase = np.concatenate([np.full(fluid_count, FLUID), np.full(solid_count, SOLID)])
+    object_id = np.concatenate([np.full(fluid_count, -1), np.zeros(solid_count, int)])
+    return ParticleSet(
+        np.vstack([x, solid]), np.vstack([v, np.zeros((solid_count, 3))]), mass, phase, object_id=object_id
+    )
+
+
+def _simulation(device, particles: ParticleSet, **fluid) -> Simulation:
+    data = copy.deepcopy(BASE)
+    data["fluid"].update(fluid)
+    scene = Scene(load_scene_config(data), device=device)
+    scene.particles = particles
+    sim = Simulation(scene, device)
+    sim.use_graph = False
+    return sim
+
+
+def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int):
+    fl = sim.config.fluid
+    fluid = particles.phase == FLUID
+    lent = np.where(fluid, particles.mass, np.where(particles.phase == SOLID, particles.mass, 0.0))
+    x, v = particles.positions, particles.velocities
+    k_den = np.zeros(len(x))
+    k_div = np.zeros(len(x))
+    out, iterations = None, []
+    for _ in range(steps):
+        out = ref.dfsph_step(
+            x,
+            v,
+            lent,
+            fluid,
+            dt=sim.dt,
+            h=sim.smoothing_length,
+            spacing=fl.spacing,
+            rho0=fl.rest_density,
+            gravity=sim.config.simulation.gravity,
+            mu=fl.viscosity,
+            kappa_density=k_den,
+            kappa_divergence=k_div,
+            tol_density=fl.density_error,
+            tol_divergence=fl.divergence_error,
+            cap_density=fl.max_density_iterations,
+            cap_divergence=fl.max_divergence_iterations,
+        )
+        x, v, k_den, k_div = (
+            out["positions"],
+            out["velocities"],
+            out["kappa_density"],
+            out["kappa_divergence"],
+        )
+        iterations.append(out["iterations"])
+    return out, np.array(iterations)
+
+
+def _by_id(sim: Simulation, name: str) -> np.ndarray:
+    values = getattr(sim.state, name).numpy()
+    return values[np.argsort(sim.state.ids.numpy())]
+
+
+@pytest.mark.parametrize("iterations", [3, 100])
+def test_dfsph_steps_match_the_float64_reference(device, iterations):
+    """Two steps (the second warm-started from the first) of a random set with solids: a fixed
+    number of Jacobi iterations per solve (tolerance unreachable), and the converging default."""
+    rng = np.random.default_rng(7)
+    particles = _random_set(rng)
+    tol = 1e-7 if iterations == 3 else 1e-3
+    keys = {
+        "density_error": tol,
+        "divergence_error": tol,
+        "max_density_iterations": iterations,
+        "max_divergence_iterations": iterations,
+    }
+    sim = _simulation(device, particles, **keys)
+    steps = 2
+    for _ in range(steps):
+        sim.step()
+    expected, iterations_ref = _reference_steps(sim, particles, steps)
+    fluid = particles.phase == FLUID
+    scale_v = np.abs(expected["velocities"][fluid]).max()
+    np.testing.assert_allclose(_by_id(sim, "positions")[fluid], expected["positions"][fluid], atol=1e-6)
+    np.testing.assert_allclose(
+        _by_id(sim, "velocities")[fluid], expected["velocities"][fluid], atol=2e-4 * scale_v
+    )
+    np.testing.assert_allclose(
+        _by_id(sim, "density")[fluid], expected["density"][fluid], rtol=1e-4, atol=1e-3
+    )
+    pressure = expected["kappa_density"][fluid] * sim.config.fluid.rest_density
+    np.testing.assert_allclose(
+        _by_id(sim, "pressure")[fluid], pressure, rtol=1e-3, atol=1e-3 * pressure.max()
+    )
+    stats = read_stats(sim.workspace)
+    assert stats["density"]["steps"] == steps
+    assert iterations_ref.max() >= 1  # the solves had work to do
+    for m, name in enumerate(("density", "divergence")):
+        done = iterations_ref[:, m]
+        if iterations == 3:  # the same iterations, step by step, up to the cap (never past it)
+            assert stats[name]["max_iterations"] == done.max() <= 3
+            assert stats[name]["iterations"] * steps == done.sum()
+            assert stats[name]["capped"] == np.count_nonzero(done == 3)
+        else:
+            assert stats[name]["capped"] == 0
+            assert stats[name]["max_iterations"] == pytest.approx(done.max(), abs=1)
+
+
+def test_solve_residual_converges_below_tolerance(device):
+    """A compressed block (lattice squeezed 10%) falls onto solids: both solves end each step
+    below their tolerance within the cap, and the solve's own residual is what the log reports."""
+    rng = np.random.default_rng(3)
+    axis = np.arange(6) * SPACING * 0.9
+    x = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3) + 0.001 * rng.normal(
+        size=(216, 3)
+    )
+    n = len(x)
+    particles = ParticleSet(x, np.zeros((n, 3)), np.full(n, 1000.0 * SPACING**3), np.full(n, FLUID))
+    sim = _simulation(device, particles, density_error=1e-3, divergence_error=1e-3)
+    for _ in range(5):
+        sim.step()
+    stats = read_stats(sim.workspace)
+    for name in ("density", "divergence"):
+        assert stats[name]["capped"] == 0
+        assert stats[name]["max_residual"] <= 1e-3
+        assert stats[name]["max_source"] <= 10 * 1e-3  # no single particle far above it
+    assert stats["density"]["max_iterations"] >= 1  # the squeeze needed the solve
+
+
+def test_dfsph_plan_runs_its_passes_and_skips_wcsph(device):
+    rng = np.random.default_rng(1)
+    sim = _simulation(device, _random_set(rng))
+    steps = {p.name: p for p in sim.plan() if p.stage == "step"}
+    for name in ("dfsph_advect", "dfsph_density", "dfsph_divergence", "dfsph_forces", "dfsph_pressure"):
+        assert steps[name].enabled, name
+    for name in ("integrate_positions", "density_pressure", "fluid_forces", "integrate_velocities"):
+        assert not steps[name].enabled and "solver" in steps[name].reason, name
+    sim.advance_frame()
+    assert sim.solver_stats is not None
+    after = {p.name: p for p in sim.plan() if p.stage == "step"}
+    assert "last frame: DFSPH density" in after["dfsph_pressure"].reason
+    assert sim.dt_limit != "acoustic"
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "expected"),
+    [
+        ("solver", "iisph", "expected one of"),
+        ("solver", 3, "expected"),
+        ("density_error", 0.0, "> 0"),
+        ("density_error", -1.0, "> 0"),
+        ("density_error", float("nan"), ""),
+        ("divergence_error", 0.9, "≤ 0.5"),
+        ("max_density_iterations", 0, "≥ 1"),
+        ("max_divergence_iterations", 2.5, "integer"),
+        ("max_divergence_iterations", True, ""),
+        ("max_density_iterations", 10**9, "≤ 10000"),
+    ],
+)
+def test_hostile_dfsph_keys_name_key_and_value(key, value, expected):
+    data = copy.deepcopy(BASE)
+    data["fluid"][key] = value
+    with pytest.raises(SceneError) as info:
+        load_scene_config(data)
+    message = str(info.value)
+    assert f"[fluid].{key}" in message and "\n" not in message
+    assert expected in message
+
+
+def test_cubic_kernel_matches_reference(device):
+    """w_cubic / grad_w_cubic (kernels/smoothing.py) against the float64 reference on random
+    and awkward separations (r = 0, r = h/2, r = h, beyond); the reference integrates to 1 and
+    its gradient matches central differences of W."""
+    import warp as wp
+
+    from warp_erosion.kernels.smoothing import grad_w_cubic, w_cubic
+
+    @wp.kernel
+    def evaluate(r: wp.array(dtype=wp.vec3), h: float, w: wp.array(dtype=float), g: wp.array(dtype=wp.vec3)):
+        i = wp.tid()
+        w[i] = w_cubic(wp.dot(r[i], r[i]), h)
+        g[i] = grad_w_cubic(r[i], h)
+
+    h = 0.1
+    rng = np.random.default_rng(5)
+    r = rng.normal(size=(400, 3)) * 0.05
+    r[0] = 0.0
+    r[1] = [0.5 * h, 0.0, 0.0]
+    r[2] = [0.0, h, 0.0]
+    r[3] = [0.0, 0.0, 1.5 * h]
+    rw = wp.array(r.astype(np.float32), dtype=wp.vec3, device=device)
+    w = wp.zeros(len(r), float, device=device)
+    g = wp.zeros(len(r), wp.vec3, device=device)
+    wp.launch(evaluate, len(r), [rw, h, w, g], device=device)
+    r64 = r.astype(np.float32).astype(np.float64)
+    want_w = ref.w_cubic(np.linalg.norm(r64, axis=1), h)
+    want_g = ref.grad_w_cubic(r64, h)
+    np.testing.assert_allclose(w.numpy(), want_w, rtol=1e-5, atol=1e-6 * want_w.max())
+    np.testing.assert_allclose(g.numpy(), want_g, rtol=1e-4, atol=1e-5 * np.abs(want_g).max())
+    assert want_w[2] == want_w[3] == 0.0 and not np.any(want_g[[0, 2, 3]])
+    # The reference itself: ∫W dV = 1 (radial quadrature) and ∇W = dW/dr r̂ by differences.
+    s = np.linspace(0.0, h, 20001)
+    assert np.trapezoid(4 * np.pi * s**2 * ref.w_cubic(s, h), s) == pytest.approx(1.0, rel=1e-6)
+    d = 1e-6
+    x = r64[4:20]
+    fd = np.stack(
+        [
+            (
+                ref.w_cubic(np.linalg.norm(x + d * e, axis=1), h)
+                - ref.w_cubic(np.linalg.norm(x - d * e, axis=1), h)
+            )
+            / (2 * d)
+            for e in np.eye(3)
+        ],
+        axis=1,
+    )
+    np.testing.assert_allclose(ref.grad_w_cubic(x, h), fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("ratio", [1.2, 1.5, 2.0, 3.0])
+def test_density_calibration_matches_reference(ratio):
+    """c and the minimum support of passes/dfsph.py against the reference's own lattice sums;
+    c Σ m W_cubic over the rest lattice is then ρ0 (the mass is the poly6 one)."""
+    from warp_erosion.model.assembly import poly6_lattice_sum
+    from warp_erosion.passes.dfsph import kernel_calibration
+
+    spacing = 0.01
+    h = ratio * spacing
+    c, support = kernel_calibration(spacing, h)
+    c_ref, support_ref = ref.lattice_calibration(spacing, h)
+    assert c == pytest.approx(c_ref, rel=1e-12) and support == support_ref
+    assert support == {1.2: 5, 1.5: 14, 2.0: 20, 3.0: 69}[ratio]
+    n = int(np.ceil(ratio))
+    axis = np.arange(-n, n + 1) * spacing
+    grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    mass = 1000.0 / poly6_lattice_sum(spacing, h)
+    rho = c * mass * ref.w_cubic(np.linalg.norm(grid, axis=1), h).sum()
+    assert rho == pytest.approx(1000.0, rel=1e-9)
+
+
+def test_default_bunny_scene_runs_with_dfsph_and_erodes(device):
+    """scenes/bunny_erosion.toml with ``solver = "dfsph"``, coarsened (fluid 0.05 m, bunny 0.03 m)
+    so that the wave reaches the bunny in 8 frames: the solves report each frame, the erosion
+    law reads a wall shear stress from DFSPH's flow and wears samples away, the state stays finite."""
+    import pathlib
+    import tomllib
+
+    data = tomllib.loads((pathlib.Path(__file__).parents[1] / "scenes" / "bunny_erosion.toml").read_text())
+    data.pop("output", None)
+    data.pop("render", None)
+    data["fluid"].update(solver="dfsph", spacing=0.05)
+    data["solid"][0]["spacing"] = 0.03
+    sim = Simulation(Scene(load_scene_config(data), device=device), device)
+    for _ in range(8):
+        sim.advance_frame()
+        assert sim.solver_stats is not None and sim.solver_stats["density"]["steps"] >= 1
+    solid = sim.state.phase.numpy() == SOLID
+    tau = sim.state.shear_stress.numpy()[solid]
+    assert np.isfinite(sim.state.velocities.numpy()).all() and np.isfinite(tau).all()
+    assert tau.max() > sim.config.solid[0].critical_stress  # the flow shears the bunny past τ_c
+    assert sim.state.remaining.numpy()[solid].min() < 1.0  # and wears it
+    assert sim.dt_limit != "acoustic"
+
+
+def test_dfsph_step_is_bound_by_its_cfl_length_not_the_sound_speed():
+    """DFSPH: dt ≤ cfl × DFSPH_CFL_LENGTH × h / v_max (no acoustic term); WCSPH keeps its own."""
+    from warp_erosion.solver.timestep import DFSPH_CFL_LENGTH, step_limits
+
+    common = dict(
+        smoothing_length=0.04,
+        sound_speed=25.0,
+        max_speed=2.0,
+        max_acceleration=0.0,
+        viscosity=0.0,
+        rest_density=1000.0,
+        surface_tension=0.0,
+    )
+    bound, name = step_limits(**common, solver="dfsph").bound(0.4)
+    assert name == "cfl" and bound == pytest.approx(0.4 * DFSPH_CFL_LENGTH * 0.04 / 2.0)
+    bound, name = step_limits(**common).bound(0.4)
+    assert name == "acoustic" and bound == pytest.approx(0.4 * 0.04 / 27.0)
+
+
+def test_wall_projection_puts_a_particle_a_quarter_spacing_inside(device):
+    """A lone particle driven through the floor ends WALL_MARGIN spacings above it, its normal
+    velocity reflected with the restitution (0.5 here), its tangential velocity kept."""
+    from warp_erosion.passes.dfsph import WALL_MARGIN
+
+    data = copy.deepcopy(BASE)
+    data["domain"].update(walls="box", restitution=0.5)
+    data["fluid"]["viscosity"] = 0.0
+    scene = Scene(load_scene_config(data), device=device)
+    scene.particles = ParticleSet(
+        np.array([[0.3, -0.99, 0.2]]), np.array([[0.5, -10.0, 0.0]]), np.array([0.1]), np.array([FLUID])
+    )
+    sim = Simulation(scene, device)
+    sim.use_graph = False
+    sim.step()  # 10 m/s × 2 ms = 2 cm: through the floor at y = -1
+    x, v = sim.state.positions.numpy()[0], sim.state.velocities.numpy()[0]
+    assert x[1] == pytest.approx(-1.0 + WALL_MARGIN * SPACING, abs=1e-6)
+    assert x[0] == pytest.approx(0.3 + 0.5 * sim.dt, abs=1e-6)
+    g = abs(sim.config.simulation.gravity[1])
+    assert v[1] == pytest.approx(5.0 - g * sim.dt, rel=1e-4) and v[0] == pytest.approx(0.5, rel=1e-5)
