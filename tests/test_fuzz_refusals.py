@@ -44,6 +44,11 @@ VALID_SCENE: dict = {
     "output": {"usd": "valid.usdc"},
     "render": {"animation": "valid.gif"},
 }
+VALID_SOURCES = {
+    "emitter": {"shape": "rectangle", "center": [0.2, 0.3, 0.2], "size": [0.06, 0.06], "velocity": [0.0, -1.0, 0.0]},
+    "sink": {"shape": "box", "lower": [0.3, 0.0, 0.0], "upper": [0.4, 0.1, 0.4]},
+}
+"""Valid entries of the lists of tables VALID_SCENE has none of, each checked below."""
 BAD_NAMES = ["../escape", "a/b", "a\\b", "..", "a\x00b", "a\nb", "x" * 101]
 NOT_FLOAT32 = [math.nan, math.inf, -math.inf, 1e39, -1e39, 1e-46]
 
@@ -135,6 +140,7 @@ _KEY_PATHS = {
 
 def test_the_refusal_base_scene_is_valid():
     assert load_scene_config(VALID_SCENE).solid[0].label == "sphere"
+    assert load_scene_config({**VALID_SCENE, **{k: [v] for k, v in VALID_SOURCES.items()}}).sink
 
 
 @FAST
@@ -151,8 +157,8 @@ def test_a_forbidden_value_is_refused_naming_its_key(case, index):
         node = data["solid"][0].setdefault("motion", {})
     elif table == "solid.motion.keyframes":
         node = data["solid"][0].setdefault("motion", {}).setdefault("keyframes", [{}])[0]
-    elif table in ("emitter", "sink"):  # lists of tables VALID_SCENE has none of
-        node = data.setdefault(table, [{}])[0]
+    elif table in ("emitter", "sink"):  # lists of tables VALID_SCENE has none of: a valid entry
+        node = data.setdefault(table, [copy.deepcopy(VALID_SOURCES[table])])[0]
     elif node is None:
         node = data.setdefault(table, {})
     node[key] = value

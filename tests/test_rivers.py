@@ -532,7 +532,7 @@ HOSTILE = {
     ),
     "emitter outside": (
         {"emitter": [_E | {"center": [2.0, 0.5, 0.5]}]},
-        r"\[emitter\]\[0\]: its lattice sites reach outside",
+        r"\[emitter\]\[0\]\.size = \[0\.1, 0\.1\] about center \[2\.0, 0\.5, 0\.5\]: its lattice sites reach outside",
     ),
     "emitter too fast": (
         {"emitter": [_E | {"velocity": [1e3, 0, 0]}]},
@@ -593,31 +593,31 @@ HOSTILE = {
     ),
     "motion type": (
         {"solid": [_M | {"motion": {"type": "spin"}}]},
-        r'\[solid\]\[0\.motion\]\.type = "spin": expected one of',
+        r'\[solid\]\[0\]\.motion\.type = "spin": expected one of',
     ),
     "motion axis zero": (
         {"solid": [_M | {"motion": {"type": "rotate", "axis": [0, 0, 0]}}]},
-        r"\[solid\]\[0\.motion\]\.axis = .*non-zero",
+        r"\[solid\]\[0\]\.motion\.axis = .*non-zero",
     ),
     "motion w not a number": (
         {"solid": [_M | {"motion": {"type": "rotate", "angular_velocity": "x"}}]},
-        r"\[solid\]\[0\.motion\]\.angular_velocity = \"x\"",
+        r"\[solid\]\[0\]\.motion\.angular_velocity = \"x\"",
     ),
     "keyframes missing": (
         {"solid": [_M | {"motion": {"type": "keyframes"}}]},
-        r"\[solid\]\[0\.motion\]\.keyframes: type = \"keyframes\" needs",
+        r"\[solid\]\[0\]\.motion\.keyframes: type = \"keyframes\" needs",
     ),
     "keyframes out of order": (
         {"solid": [_M | {"motion": {"type": "keyframes", "keyframes": [{"time": 1}, {"time": 0.5}]}}]},
-        r"\[solid\]\[0\.motion\.keyframes\]\[1\]\.time = 0\.5: expected a time after",
+        r"\[solid\]\[0\]\.motion\.keyframes\[1\]\.time = 0\.5: expected a time after",
     ),
     "keyframes for a rotation": (
         {"solid": [_M | {"motion": {"type": "rotate", "keyframes": [{"time": 1}]}}]},
-        r"\[solid\]\[0\.motion\]\.keyframes: only used with",
+        r"\[solid\]\[0\]\.motion\.keyframes: only used with",
     ),
     "keyframe rotation huge": (
         {"solid": [_M | {"motion": {"type": "keyframes", "keyframes": [{"rotation": [1e39, 0, 0]}]}}]},
-        r"\[solid\]\[0\.motion\.keyframes\]\[0\]\.rotation = .*float32",
+        r"\[solid\]\[0\]\.motion\.keyframes\[0\]\.rotation = .*float32",
     ),
 }
 

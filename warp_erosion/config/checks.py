@@ -232,13 +232,13 @@ def _validate_motion(motion: MotionConfig, path: str) -> None:
         return
     if not motion.keyframes:
         raise SceneError(
-            f'{path}.keyframes: type = "keyframes" needs at least one [[{path[1:-1]}.keyframes]]'
+            f'{path}.keyframes: type = "keyframes" needs at least one [[solid.motion.keyframes]]'
         )
     times = [k.time for k in motion.keyframes]
     for k in range(1, len(times)):
         if not times[k] > times[k - 1]:
             raise SceneError(
-                f"{path[:-1]}.keyframes][{k}].time = {times[k]!r}: expected a time after the previous "
+                f"{path}.keyframes[{k}].time = {times[k]!r}: expected a time after the previous "
                 f"keyframe's {times[k - 1]!r} (keyframes in increasing time)"
             )
 
@@ -416,9 +416,13 @@ def _check_sources(config: SceneConfig) -> None:
             )
         outside = [a for a in range(3) if sites[:, a].min() < lower[a] or sites[:, a].max() > upper[a]]
         if outside:
+            extent = {"rectangle": "size", "disc": "radius", "box": "upper"}[e.shape]
+            value = getattr(e, extent)
+            value = list(value) if isinstance(value, tuple) else value
+            about = f" about center {list(e.center)}" if e.center is not None else ""
             raise SceneError(
-                f"{where}: its lattice sites reach outside the domain on axis {'xyz'[outside[0]]} "
-                f"([domain] {list(lower)} to {list(upper)}); move or shrink it"
+                f"{where}.{extent} = {value!r}{about}: its lattice sites reach outside the domain on axis "
+                f"{'xyz'[outside[0]]} ([domain] {list(lower)} to {list(upper)}); move or shrink it"
             )
         if e.shape != "box":
             full = fluid_particle_mass(config.fluid) * len(sites) * speed / config.fluid.spacing
