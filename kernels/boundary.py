@@ -31,7 +31,7 @@ import warp as wp
 
 from .fields import State
 from .model import Model
-from .neighbours import CellGrid, grid_loop
+from .neighbours import NOT_PERIODIC, CellGrid, grid_loop
 from .phase import SOLID
 from .smoothing import w_poly6
 
@@ -41,6 +41,12 @@ wp.set_module_options({"enable_backward": False})
 def wall_mode(walls: str) -> tuple[bool, bool]:
     """(with walls, floor only) for ``[domain].walls``."""
     return {"box": (True, False), "floor": (True, True), "none": (False, False)}[walls]
+
+
+def walled_axes(periodic: tuple[bool, bool, bool]) -> int:
+    """Bit a set for each axis that may have walls: the axes that are not periodic. Kernels
+    compiled for a periodic box AND the near-wall mask with it (no ghosts across a seam)."""
+    return sum(1 << a for a in range(3) if not periodic[a])
 
 
 @wp.func
@@ -120,27 +126,37 @@ def solid_kernel_sum(state: State, query: SolidQuery, j: int, s: float) -> float
     return s
 
 
-@wp.kernel
-def compute_boundary_mass(model: Model, grid: CellGrid, state: State):
-    """Boundary mass Ψ_b that each solid sample lends the fluid's density and pressure.
+@functools.cache
+def boundary_mass_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """:data:`compute_boundary_mass`, summing the periodic images along the flagged axes."""
+    loop = grid_loop(solid_kernel_sum, periodic=periodic)
 
-    A single layer of surface samples (``akinci = 1``) uses Akinci et al. 2012:
-    ``V_b = 1 / Σ_k W(r_bk)`` over solid neighbours (self included), ``Ψ_b = ρ0 V_b``: a sample in
-    a sparse patch stands for more wall, so one layer seals the fluid like a thick wall would.
-    A volume-sampled solid (``akinci = 0``) already has its layers beneath; Akinci's formula would
-    count the missing half-space above its outer layer as wall (measured: the first fluid layer
-    on a volume-sampled slab started 4.5% over ρ0 and boiled), so its samples lend the mass of
-    the fluid lattice they replace, ``Ψ_b = m_b``: the solid is frozen fluid.
-    """
-    i = grid.order[wp.tid()]
-    if state.phase[i] != SOLID:
-        state.boundary_mass[i] = 0.0
-        return
-    if model.akinci[state.object_id[i]] == 0:
-        state.boundary_mass[i] = state.mass[i]
-        return
-    q = SolidQuery()
-    q.x = state.positions[i]
-    q.h = model.smoothing_length
-    s = wp.static(grid_loop(solid_kernel_sum))(grid, q.x, q.h, state, q, float(0.0))
-    state.boundary_mass[i] = model.rest_density / s
+    @wp.kernel(module="unique")
+    def compute_boundary_mass(model: Model, grid: CellGrid, state: State):
+        """Boundary mass Ψ_b that each solid sample lends the fluid's density and pressure.
+
+        A single layer of surface samples (``akinci = 1``) uses Akinci et al. 2012:
+        ``V_b = 1 / Σ_k W(r_bk)`` over solid neighbours (self included), ``Ψ_b = ρ0 V_b``: a sample in
+        a sparse patch stands for more wall, so one layer seals the fluid like a thick wall would.
+        A volume-sampled solid (``akinci = 0``) already has its layers beneath; Akinci's formula would
+        count the missing half-space above its outer layer as wall (measured: the first fluid layer
+        on a volume-sampled slab started 4.5% over ρ0 and boiled), so its samples lend the mass of
+        the fluid lattice they replace, ``Ψ_b = m_b``: the solid is frozen fluid.
+        """
+        i = grid.order[wp.tid()]
+        if state.phase[i] != SOLID:
+            state.boundary_mass[i] = 0.0
+            return
+        if model.akinci[state.object_id[i]] == 0:
+            state.boundary_mass[i] = state.mass[i]
+            return
+        q = SolidQuery()
+        q.x = state.positions[i]
+        q.h = model.smoothing_length
+        s = wp.static(loop)(grid, q.x, q.h, state, q, float(0.0))
+        state.boundary_mass[i] = model.rest_density / s
+
+    return compute_boundary_mass
+
+
+compute_boundary_mass = boundary_mass_kernel()

@@ -15,10 +15,10 @@ import functools
 
 import warp as wp
 
-from .boundary import near_wall_mask, near_wall_planes, wall_image_loop, wall_mode
+from .boundary import near_wall_mask, near_wall_planes, wall_image_loop, wall_mode, walled_axes
 from .fields import State
 from .model import Model, Packed
-from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, slot_loop
+from .neighbours import HOT_KERNEL_OPTIONS, NOT_PERIODIC, CellGrid, slot_loop
 from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
@@ -118,7 +118,9 @@ def density_term(with_walls: bool):
 
 
 @functools.cache
-def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none"):
+def density_pressure_kernel(
+    eos: str, clamp_negative: bool, walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_PERIODIC
+):
     """Kernel computing density and pressure of every fluid particle.
 
     ``eos`` is ``"tait"`` (``model.eos_a`` = B) or ``"ideal_gas"`` (``eos_a`` = k, ``eos_b`` =
@@ -127,14 +129,17 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
     the slots of the neighbours within h (itself included), entry m of slot k at
     ``m × slots + k`` (so that a warp's writes and reads are contiguous), at most
     ``capacity`` = ``len(packed.neighbours) / slots`` of them, and their true number (a count
-    above the capacity tells the force kernel to search the grid again instead).
+    above the capacity tells the force kernel to search the grid again instead). ``periodic``
+    (x, y, z flags) sums the periodic images and drops the walls of those axes.
     """
     if eos not in ("tait", "ideal_gas"):
         raise NotImplementedError(f"equation of state {eos!r}")
     is_tait = eos == "tait"
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
-    loop = slot_loop(density_term(with_walls))
+    loop = slot_loop(density_term(with_walls), periodic)
+    is_periodic = any(periodic)
+    walled = walled_axes(periodic)
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_density_pressure(model: Model, grid: CellGrid, packed: Packed, state: State):
@@ -156,6 +161,8 @@ def density_pressure_kernel(eos: str, clamp_negative: bool, walls: str = "none")
         if wp.static(with_walls):
             q.wall_mask = near_wall_mask(q.x, model.lower, model.upper, q.h, floor_only)
             q.planes = near_wall_planes(q.x, model.lower, model.upper, floor_only)
+            if wp.static(is_periodic):
+                q.wall_mask = q.wall_mask & wp.static(walled)
         # Particles away from every wall (most of them) skip the image loop altogether.
         q.wall_loop_end = int(1)
         if q.wall_mask != 0:

@@ -1,11 +1,13 @@
 """Blow-up detection and time-step inputs (maximum fluid speed and acceleration, a count of
 non-finite values), and a count of fluid particles that have got inside a solid."""
 
+import functools
+
 import warp as wp
 
 from .fields import State
 from .model import Model
-from .neighbours import CellGrid, grid_loop
+from .neighbours import NOT_PERIODIC, CellGrid, grid_loop
 from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
@@ -95,31 +97,41 @@ def solid_cover_term(state: State, q: CoverQuery, j: int, acc: wp.vec3) -> wp.ve
     return acc
 
 
-@wp.kernel
-def count_fluid_in_solids(
-    model: Model,
-    grid: CellGrid,
-    state: State,
-    # Out: [0] += fluid particles inside a solid.
-    inside_out: wp.array(dtype=wp.int32),
-):
-    """Counts the fluid particles inside a solid: in a volume-sampled solid, a cover of at least
-    :data:`INSIDE_COVER` (about 0.4 h or more below its surface); in a single layer of surface
-    samples, more than h/2 behind the nearest sample (along its outward normal), that sample
-    within h. A particle that tunnelled further than h into a shell is not seen: nothing of the
-    state is there to tell inside from outside.
+@functools.cache
+def fluid_in_solids_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """:data:`count_fluid_in_solids`, seeing the periodic images along the flagged axes."""
+    loop = grid_loop(solid_cover_term, periodic=periodic)
 
-    Eroded samples that became fluid (``object_id`` ≥ 0) are left out: one detaches where it
-    sat, often still enclosed by intact samples (in the default scene 1 to 10 of them at a time
-    from t ≈ 1.2 s, at 0.1 m/s), which is erosion at work, not fluid that broke in."""
-    i = grid.order[wp.tid()]
-    if state.phase[i] != FLUID or state.object_id[i] >= 0:
-        return
-    q = CoverQuery()
-    q.x = state.positions[i]
-    q.h = model.smoothing_length
-    q.inv_rest_density = 1.0 / model.rest_density
-    q.akinci = model.akinci
-    acc = wp.static(grid_loop(solid_cover_term))(grid, q.x, q.h, state, q, wp.vec3(0.0, q.h * q.h, 0.0))
-    if acc[0] >= INSIDE_COVER or (acc[1] < q.h * q.h and acc[2] < -0.5 * q.h):
-        wp.atomic_add(inside_out, 0, 1)
+    @wp.kernel(module="unique")
+    def count_fluid_in_solids(
+        model: Model,
+        grid: CellGrid,
+        state: State,
+        # Out: [0] += fluid particles inside a solid.
+        inside_out: wp.array(dtype=wp.int32),
+    ):
+        """Counts the fluid particles inside a solid: in a volume-sampled solid, a cover of at least
+        :data:`INSIDE_COVER` (about 0.4 h or more below its surface); in a single layer of surface
+        samples, more than h/2 behind the nearest sample (along its outward normal), that sample
+        within h. A particle that tunnelled further than h into a shell is not seen: nothing of the
+        state is there to tell inside from outside.
+
+        Eroded samples that became fluid (``object_id`` ≥ 0) are left out: one detaches where it
+        sat, often still enclosed by intact samples (in the default scene 1 to 10 of them at a time
+        from t ≈ 1.2 s, at 0.1 m/s), which is erosion at work, not fluid that broke in."""
+        i = grid.order[wp.tid()]
+        if state.phase[i] != FLUID or state.object_id[i] >= 0:
+            return
+        q = CoverQuery()
+        q.x = state.positions[i]
+        q.h = model.smoothing_length
+        q.inv_rest_density = 1.0 / model.rest_density
+        q.akinci = model.akinci
+        acc = wp.static(loop)(grid, q.x, q.h, state, q, wp.vec3(0.0, q.h * q.h, 0.0))
+        if acc[0] >= INSIDE_COVER or (acc[1] < q.h * q.h and acc[2] < -0.5 * q.h):
+            wp.atomic_add(inside_out, 0, 1)
+
+    return count_fluid_in_solids
+
+
+count_fluid_in_solids = fluid_in_solids_kernel()

@@ -13,11 +13,13 @@ sample detaches (:func:`detach_eroded_samples`): it becomes a fluid particle, ke
 and moves off with the local fluid velocity (the Shepard average ``v̄_b / Σ V W``).
 """
 
+import functools
+
 import warp as wp
 
 from .fields import State
 from .model import Model
-from .neighbours import CellGrid, grid_loop
+from .neighbours import NOT_PERIODIC, CellGrid, grid_loop
 from .phase import FLUID, SOLID
 from .smoothing import w_poly6
 
@@ -41,34 +43,44 @@ def fluid_velocity_term(state: State, q: SampleQuery, i: int, acc: wp.vec4) -> w
     return acc
 
 
-@wp.kernel
-def erode_solid_samples(model: Model, grid: CellGrid, dt: float, state: State):
-    """Applies the erosion law over ``dt`` to the exposed samples of erodible objects; records
-    τ (``shear_stress``) and the Shepard fluid velocity (``fluid_velocity``)."""
-    b = grid.order[wp.tid()]
-    if state.phase[b] != SOLID or state.exposed[b] == 0:
-        return
-    rate = model.erosion_rate[state.object_id[b]]
-    if rate <= 0.0:
-        return
-    q = SampleQuery()
-    q.x = state.positions[b]
-    q.h = model.smoothing_length
-    acc = wp.static(grid_loop(fluid_velocity_term))(grid, q.x, q.h, state, q, wp.vec4(0.0))
-    v_sum = wp.vec3(acc[0], acc[1], acc[2])
-    w_sum = acc[3]
-    n = state.normals[b]
-    v_t = v_sum - wp.dot(v_sum, n) * n
-    tau = model.viscosity * wp.length(v_t) / (0.5 * q.h)
-    state.shear_stress[b] = tau
-    if w_sum > 0.0:
-        state.fluid_velocity[b] = v_sum / w_sum
-    excess = tau - state.critical_stress[b]
-    if excess > 0.0:
-        # Clamped at 0: a sample cannot lose more material than it has. The law's overshoot in
-        # the last interval before detachment (−1.149 in the default scene) meant nothing, and
-        # an erosion rate large enough to overflow float32 would have left −inf to write.
-        state.remaining[b] = wp.max(state.remaining[b] - rate * excess * dt, 0.0)
+@functools.cache
+def erosion_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """:data:`erode_solid_samples`, summing the periodic images along the flagged axes."""
+    loop = grid_loop(fluid_velocity_term, periodic=periodic)
+
+    @wp.kernel(module="unique")
+    def erode_solid_samples(model: Model, grid: CellGrid, dt: float, state: State):
+        """Applies the erosion law over ``dt`` to the exposed samples of erodible objects; records
+        τ (``shear_stress``) and the Shepard fluid velocity (``fluid_velocity``)."""
+        b = grid.order[wp.tid()]
+        if state.phase[b] != SOLID or state.exposed[b] == 0:
+            return
+        rate = model.erosion_rate[state.object_id[b]]
+        if rate <= 0.0:
+            return
+        q = SampleQuery()
+        q.x = state.positions[b]
+        q.h = model.smoothing_length
+        acc = wp.static(loop)(grid, q.x, q.h, state, q, wp.vec4(0.0))
+        v_sum = wp.vec3(acc[0], acc[1], acc[2])
+        w_sum = acc[3]
+        n = state.normals[b]
+        v_t = v_sum - wp.dot(v_sum, n) * n
+        tau = model.viscosity * wp.length(v_t) / (0.5 * q.h)
+        state.shear_stress[b] = tau
+        if w_sum > 0.0:
+            state.fluid_velocity[b] = v_sum / w_sum
+        excess = tau - state.critical_stress[b]
+        if excess > 0.0:
+            # Clamped at 0: a sample cannot lose more material than it has. The law's overshoot in
+            # the last interval before detachment (−1.149 in the default scene) meant nothing, and
+            # an erosion rate large enough to overflow float32 would have left −inf to write.
+            state.remaining[b] = wp.max(state.remaining[b] - rate * excess * dt, 0.0)
+
+    return erode_solid_samples
+
+
+erode_solid_samples = erosion_kernel()
 
 
 @wp.kernel
@@ -95,27 +107,37 @@ def fluid_count_term(state: State, q: SampleQuery, i: int, n: int) -> int:
     return n
 
 
-@wp.kernel
-def mark_exposed_samples(model: Model, grid: CellGrid, state: State):
-    """Flag the solid samples the fluid can reach (``exposed``; once exposed, a sample stays
-    exposed): those within h of their mesh's surface, and those with a fluid particle (an
-    eroded sample of the layer above, say) within h.
+@functools.cache
+def exposure_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """:data:`mark_exposed_samples`, seeing the periodic images along the flagged axes."""
+    loop = grid_loop(fluid_count_term, periodic=periodic)
 
-    Samples deeper than h sit under other samples: no fluid is within their kernel, so the
-    erosion law would give them τ = 0. Skipping them saves the erosion kernel's neighbour loop,
-    which is long in a finely sampled solid (~1,000 candidates per sample in the default scene:
-    it cost as much as the force pass). Run at set-up and after each frame's detachment, so a
-    sample uncovered during a frame starts eroding from the next one.
-    """
-    b = grid.order[wp.tid()]
-    if state.phase[b] != SOLID or state.exposed[b] == 1:
-        return
-    h = model.smoothing_length
-    if state.depth[b] < h:
-        state.exposed[b] = 1
-        return
-    q = SampleQuery()
-    q.x = state.positions[b]
-    q.h = h
-    if wp.static(grid_loop(fluid_count_term))(grid, q.x, h, state, q, int(0)) > 0:
-        state.exposed[b] = 1
+    @wp.kernel(module="unique")
+    def mark_exposed_samples(model: Model, grid: CellGrid, state: State):
+        """Flag the solid samples the fluid can reach (``exposed``; once exposed, a sample stays
+        exposed): those within h of their mesh's surface, and those with a fluid particle (an
+        eroded sample of the layer above, say) within h.
+
+        Samples deeper than h sit under other samples: no fluid is within their kernel, so the
+        erosion law would give them τ = 0. Skipping them saves the erosion kernel's neighbour loop,
+        which is long in a finely sampled solid (~1,000 candidates per sample in the default scene:
+        it cost as much as the force pass). Run at set-up and after each frame's detachment, so a
+        sample uncovered during a frame starts eroding from the next one.
+        """
+        b = grid.order[wp.tid()]
+        if state.phase[b] != SOLID or state.exposed[b] == 1:
+            return
+        h = model.smoothing_length
+        if state.depth[b] < h:
+            state.exposed[b] = 1
+            return
+        q = SampleQuery()
+        q.x = state.positions[b]
+        q.h = h
+        if wp.static(loop)(grid, q.x, h, state, q, int(0)) > 0:
+            state.exposed[b] = 1
+
+    return mark_exposed_samples
+
+
+mark_exposed_samples = exposure_kernel()

@@ -19,10 +19,17 @@ import functools
 
 import warp as wp
 
-from .boundary import near_wall_mask, near_wall_planes, reflect_velocity, wall_image_loop, wall_mode
+from .boundary import (
+    near_wall_mask,
+    near_wall_planes,
+    reflect_velocity,
+    wall_image_loop,
+    wall_mode,
+    walled_axes,
+)
 from .fields import State
 from .model import Model, Packed
-from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, grid_loop, listed_loop
+from .neighbours import HOT_KERNEL_OPTIONS, NOT_PERIODIC, CellGrid, grid_loop, listed_loop
 from .phase import FLUID, SOLID
 from .smoothing import grad_w_poly6, grad_w_spiky, lap_w_poly6, lap_w_viscosity
 
@@ -124,7 +131,13 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
         coef = n.pressure_coef
         if wp.static(with_artificial_viscosity):
             coef += n.mass * monaghan_pi(
-                q.v - reflect_velocity(n.v, m), r_ghost, q.rho, n.rho, q.artificial_viscosity, q.sound_speed, q.h
+                q.v - reflect_velocity(n.v, m),
+                r_ghost,
+                q.rho,
+                n.rho,
+                q.artificial_viscosity,
+                q.sound_speed,
+                q.h,
             )
         out -= coef * grad_w_spiky(r_ghost, q.h)
         if wp.static(with_viscosity):
@@ -197,17 +210,25 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
 
 @functools.cache
 def fluid_forces_kernel(
-    with_viscosity: bool, with_solids: bool, walls: str = "none", with_artificial_viscosity: bool = False
+    with_viscosity: bool,
+    with_solids: bool,
+    walls: str = "none",
+    with_artificial_viscosity: bool = False,
+    periodic: tuple[bool, bool, bool] = NOT_PERIODIC,
 ):
     """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
     artificial viscosity) accelerations, over each particle's listed neighbours
     (:func:`~.neighbours.listed_loop`; the grid where the list overflowed).
 
     With ``integrate_dt`` > 0 the kernel also ends the Velocity Verlet step (no pass needs the
-    new accelerations before): v += (a + a') dt/2 with ``accelerations_out`` holding a."""
+    new accelerations before): v += (a + a') dt/2 with ``accelerations_out`` holding a.
+    ``periodic`` (x, y, z flags) sums the periodic images and drops the walls of those axes."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
-    loop = listed_loop(force_terms(with_viscosity, with_solids, with_walls, with_artificial_viscosity))
+    terms = force_terms(with_viscosity, with_solids, with_walls, with_artificial_viscosity)
+    loop = listed_loop(terms, periodic)
+    is_periodic = any(periodic)
+    walled = walled_axes(periodic)
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_fluid_forces(
@@ -245,6 +266,8 @@ def fluid_forces_kernel(
         if wp.static(with_walls):
             q.wall_mask = near_wall_mask(q.x, model.lower, model.upper, q.h, floor_only)
             q.planes = near_wall_planes(q.x, model.lower, model.upper, floor_only)
+            if wp.static(is_periodic):
+                q.wall_mask = q.wall_mask & wp.static(walled)
         # Particles away from every wall (most of them) skip the image loop altogether.
         q.wall_loop_end = int(1)
         if q.wall_mask != 0:
@@ -286,7 +309,9 @@ def colour_field(grid: CellGrid, h: float, state: State, x: wp.vec3) -> wp.vec4:
 
 
 @wp.kernel
-def add_surface_tension(model: Model, grid: CellGrid, state: State, accelerations_out: wp.array(dtype=wp.vec3)):
+def add_surface_tension(
+    model: Model, grid: CellGrid, state: State, accelerations_out: wp.array(dtype=wp.vec3)
+):
     """Adds the colour-field surface-tension acceleration to ``accelerations_out``."""
     i = grid.order[wp.tid()]
     if state.phase[i] != FLUID:

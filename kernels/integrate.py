@@ -12,10 +12,10 @@ import functools
 
 import warp as wp
 
-from .boundary import wall_mode
+from .boundary import wall_mode, walled_axes
 from .fields import State
 from .model import Model
-from .neighbours import CellGrid, assign_cell, grid_loop
+from .neighbours import NOT_PERIODIC, CellGrid, assign_cell, grid_loop, wrap_periodic
 from .phase import FLUID
 from .smoothing import w_poly6
 
@@ -23,7 +23,9 @@ wp.set_module_options({"enable_backward": False})
 
 
 @functools.cache
-def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
+def integrate_positions_kernel(
+    with_xsph: bool, walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_PERIODIC
+):
     """Step 1 of Velocity Verlet, and what follows it on the way, in one pass.
 
     With ``with_xsph`` the XSPH correction is added to v. ``walls`` ("box", "floor", "none")
@@ -32,8 +34,12 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
     particles of the density and force kernels keep particles off the walls; this is the
     backstop). Last, every particle's cell of the neighbour grid is assigned for the sort
     (``NeighbourGrid.begin`` zeroes the counts before, ``NeighbourGrid.sort`` follows).
+    ``periodic`` (x, y, z flags) compiles in the wrap of the positions into the box along those
+    axes (by whole periods ``grid.period``), and no wall projection there.
     """
     with_walls, floor_only = wall_mode(walls)
+    is_periodic = any(periodic)
+    walled = walled_axes(periodic)
 
     @wp.kernel(module="unique")
     def integrate_positions(
@@ -63,6 +69,9 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
                     if wp.static(floor_only):
                         if a != 1:
                             continue
+                    if wp.static(is_periodic):
+                        if (wp.static(walled) >> a) & 1 == 0:
+                            continue
                     if x[a] < domain_lower[a]:
                         x[a] = domain_lower[a]
                         if v[a] < 0.0:
@@ -73,6 +82,8 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none"):
                             if v[a] > 0.0:
                                 v[a] = -restitution * v[a]
                 state.velocities[i] = v
+            if wp.static(is_periodic):
+                x = wrap_periodic(x, domain_lower, grid.period)
             state.positions[i] = x
         assign_cell(grid, i, x, cell_keys_out, cell_ranks_out, cell_counts)
 
@@ -110,17 +121,28 @@ def xsph_term(state: State, q: XsphQuery, j: int, dv: wp.vec3) -> wp.vec3:
     return dv
 
 
-@wp.kernel
-def compute_xsph_velocity(model: Model, grid: CellGrid, state: State):
-    """XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""
-    i = grid.order[wp.tid()]
-    if state.phase[i] != FLUID:
-        return
-    q = XsphQuery()
-    q.x = state.positions[i]
-    q.v = state.velocities[i]
-    q.rho = state.density[i]
-    q.i = i
-    q.h = model.smoothing_length
-    dv = wp.static(grid_loop(xsph_term))(grid, q.x, q.h, state, q, wp.vec3(0.0))
-    state.xsph_velocity[i] = model.xsph * dv
+@functools.cache
+def xsph_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """:data:`compute_xsph_velocity`, summing the periodic images along the flagged axes."""
+    loop = grid_loop(xsph_term, periodic=periodic)
+
+    @wp.kernel(module="unique")
+    def compute_xsph_velocity(model: Model, grid: CellGrid, state: State):
+        """XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""
+        i = grid.order[wp.tid()]
+        if state.phase[i] != FLUID:
+            return
+        q = XsphQuery()
+        q.x = state.positions[i]
+        q.v = state.velocities[i]
+        q.rho = state.density[i]
+        q.i = i
+        q.h = model.smoothing_length
+        dv = wp.static(loop)(grid, q.x, q.h, state, q, wp.vec3(0.0))
+        state.xsph_velocity[i] = model.xsph * dv
+
+    return compute_xsph_velocity
+
+
+compute_xsph_velocity = xsph_kernel()
+"""XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""

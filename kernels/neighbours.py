@@ -56,6 +56,9 @@ class CellGrid:
     """First sorted slot of each cell; one entry more than cells, the last = particle count."""
     order: wp.array(dtype=wp.int32)
     """The particle in each sorted slot."""
+    period: wp.vec3
+    """Length of the box along each periodic axis [m], 0 along a bounded one (read only by the
+    periodic loops, :func:`periodic_grid_loop`)."""
 
 
 @wp.struct
@@ -144,12 +147,19 @@ def query_row(grid: CellGrid, q: CellQuery, cy: int, cz: int) -> wp.vec2i:
 # --------------------------------------------------------------------------------------------------
 
 
+NOT_PERIODIC = (False, False, False)
+"""The ``periodic`` flags (x, y, z) of a bounded box: every loop below is then the plain one."""
+
+
 @functools.cache
-def grid_loop(term, by_slot: bool = False):
+def grid_loop(term, by_slot: bool = False, periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
     """``loop(grid, x, radius, data, query, acc) -> acc``: ``acc = term(data, query, j, acc)`` for
     every particle j of the rows of cells within ``radius`` of ``x`` (a superset of the
     neighbours, in sorted order). With ``by_slot`` the term gets the sorted slot k of each
-    candidate instead of the particle ``grid.order[k]`` (for inputs packed in slot order)."""
+    candidate instead of the particle ``grid.order[k]`` (for inputs packed in slot order).
+    With a ``periodic`` axis it is :func:`periodic_grid_loop`."""
+    if any(periodic):
+        return periodic_grid_loop(term, by_slot, tuple(bool(p) for p in periodic))
 
     @wp.func
     def loop(grid: CellGrid, x: wp.vec3, radius: float, data: Any, query: Any, acc: Any):
@@ -168,21 +178,26 @@ def grid_loop(term, by_slot: bool = False):
     return loop
 
 
-def slot_loop(term):
+def slot_loop(term, periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
     """:func:`grid_loop` handing the term sorted slots: one contiguous load per candidate of
     the packed inputs, no read through the order."""
-    return grid_loop(term, by_slot=True)
+    return grid_loop(term, by_slot=True, periodic=periodic)
 
 
 @functools.cache
-def listed_loop(term):
+def listed_loop(term, periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
     """``loop(grid, x, radius, lists, count, slot, data, query, acc) -> acc`` over the slots
     listed for ``slot`` (entry m at ``m × slots + slot`` of ``lists``, ``count`` of them), or,
     where ``count`` exceeds the lists' capacity, over the grid as :func:`slot_loop` does.
 
     Both ways are one loop nest (a list is one pass of the row loops), so that the term is
     inlined once: over a list every thread of a warp does pair work in every iteration, where a
-    grid search spends most iterations on candidates beyond the radius."""
+    grid search spends most iterations on candidates beyond the radius.
+
+    With a ``periodic`` axis the lists are not read: they hold slots, not which periodic image
+    of a neighbour was found, so the loop searches the grid (:func:`periodic_grid_loop`)."""
+    if any(periodic):
+        return _listed_by_grid(slot_loop(term, periodic))
 
     @wp.func
     def loop(
@@ -234,6 +249,148 @@ def hash_grid_loop(term):
         return total
 
     return loop
+
+
+# --------------------------------------------------------------------------------------------------
+# Periodic boxes: the same traversal over the images of the box (docs/physics.md §14)
+# --------------------------------------------------------------------------------------------------
+
+
+@wp.func
+def period_range(f: float, reach: float, period: float) -> wp.vec2i:
+    """The copies t (first, last) of a periodic axis, [t P, (t + 1) P) in cell units, that the
+    interval [f - reach, f + reach] meets."""
+    return wp.vec2i(int(wp.floor((f - reach) / period)), int(wp.floor((f + reach) / period)))
+
+
+@wp.func
+def cells_met(lo: float, hi: float, count: int) -> wp.vec2i:
+    """The cells (first, last) of one copy of a periodic axis that [lo, hi] (cell units from
+    the copy's start) meets; last < first where it meets none."""
+    if hi < 0.0 or not (lo < float(count)):
+        return wp.vec2i(0, -1)
+    return wp.vec2i(clamp_cell(lo, count), clamp_cell(hi, count))
+
+
+@wp.func
+def gap_to_periodic_cell(f: float, cell: int, period: float) -> float:
+    """Distance in cells from ``f`` to the slab of ``cell`` on a periodic axis of ``period``
+    cells (the last cell ends at the period: it is a part cell unless the box holds whole
+    cells); no border cell extends beyond the box, since positions are wrapped into it."""
+    gap = float(0.0)
+    if f < float(cell):
+        gap = float(cell) - f
+    top = wp.min(float(cell + 1), period)
+    if f > top:
+        gap = f - top
+    return gap
+
+
+@functools.cache
+def periodic_grid_loop(term, by_slot: bool, periodic: tuple[bool, bool, bool]):
+    """:func:`grid_loop` in a box periodic along the axes flagged in ``periodic`` (x, y, z).
+
+    The ball around ``x`` is cut into its parts in each copy of the box, shifted by whole periods
+    ``t L``: a candidate j found in copy t is the image ``x_j + t L``, and the term gets the
+    query with ``query.x`` moved by ``-t L`` (so its own ``query.x - x_j`` is the displacement to
+    that image). Every (cell, copy) pair is visited once, so each image is summed once, whatever
+    the box's size; every query struct keeps its position in a field ``x``. Along a bounded axis
+    the cells are those of the plain loop (border cells extending beyond the box)."""
+    px, py, pz = periodic
+
+    @wp.func
+    def loop(grid: CellGrid, x: wp.vec3, radius: float, data: Any, query: Any, acc: Any):
+        total = acc
+        q = cell_query(grid, x, radius)
+        cells = grid.period * grid.inv_cell_size  # periods in cell units
+        tz = wp.vec2i(0, 0)
+        ty = wp.vec2i(0, 0)
+        tx = wp.vec2i(0, 0)
+        if wp.static(pz):
+            tz = period_range(q.centre[2], q.reach, cells[2])
+        if wp.static(py):
+            ty = period_range(q.centre[1], q.reach, cells[1])
+        if wp.static(px):
+            tx = period_range(q.centre[0], q.reach, cells[0])
+        image = query
+        for iz in range(tz[0], tz[1] + 1):
+            fz = q.centre[2] - float(iz) * cells[2]
+            rz = wp.vec2i(q.lower[2], q.upper[2])
+            if wp.static(pz):
+                rz = cells_met(fz - q.reach, fz + q.reach, grid.dims[2])
+            for cz in range(rz[0], rz[1] + 1):
+                gz = float(0.0)
+                if wp.static(pz):
+                    gz = gap_to_periodic_cell(fz, cz, cells[2])
+                else:
+                    gz = gap_to_cell(fz, cz, grid.dims[2])
+                for iy in range(ty[0], ty[1] + 1):
+                    fy = q.centre[1] - float(iy) * cells[1]
+                    ry = wp.vec2i(q.lower[1], q.upper[1])
+                    if wp.static(py):
+                        ry = cells_met(fy - q.reach, fy + q.reach, grid.dims[1])
+                    for cy in range(ry[0], ry[1] + 1):
+                        gy = float(0.0)
+                        if wp.static(py):
+                            gy = gap_to_periodic_cell(fy, cy, cells[1])
+                        else:
+                            gy = gap_to_cell(fy, cy, grid.dims[1])
+                        chord2 = q.reach * q.reach - gy * gy - gz * gz
+                        if not (chord2 >= 0.0):
+                            continue
+                        half_chord = wp.sqrt(chord2)
+                        base = grid.dims[0] * (cy + grid.dims[1] * cz)
+                        for ix in range(tx[0], tx[1] + 1):
+                            fx = q.centre[0] - float(ix) * cells[0]
+                            rx = wp.vec2i(
+                                clamp_cell(fx - half_chord, grid.dims[0]),
+                                clamp_cell(fx + half_chord, grid.dims[0]),
+                            )
+                            if wp.static(px):
+                                rx = cells_met(fx - half_chord, fx + half_chord, grid.dims[0])
+                            if rx[1] < rx[0]:
+                                continue
+                            shift = wp.vec3(float(ix), float(iy), float(iz))
+                            image.x = query.x - wp.cw_mul(shift, grid.period)
+                            for k in range(grid.first[base + rx[0]], grid.first[base + rx[1] + 1]):
+                                j = k
+                                if wp.static(not by_slot):
+                                    j = grid.order[k]
+                                total = wp.static(term)(data, image, j, total)
+        return total
+
+    return loop
+
+
+def _listed_by_grid(grid_by_slot):
+    """A loop with :func:`listed_loop`'s arguments that ignores the lists and searches the grid."""
+
+    @wp.func
+    def loop(
+        grid: CellGrid,
+        x: wp.vec3,
+        radius: float,
+        lists: wp.array(dtype=wp.int32),
+        count: int,
+        slot: int,
+        data: Any,
+        query: Any,
+        acc: Any,
+    ):
+        return wp.static(grid_by_slot)(grid, x, radius, data, query, acc)
+
+    return loop
+
+
+@wp.func
+def wrap_periodic(x: wp.vec3, lower: wp.vec3, period: wp.vec3) -> wp.vec3:
+    """``x`` moved by whole periods into [lower, lower + period) along each axis whose
+    ``period`` is > 0 (a rounding may leave it on the upper face: the grid's last cell)."""
+    out = x
+    for a in range(3):
+        if period[a] > 0.0:
+            out[a] = x[a] - period[a] * wp.floor((x[a] - lower[a]) / period[a])
+    return out
 
 
 # --------------------------------------------------------------------------------------------------
@@ -336,17 +493,28 @@ def count_term(positions: wp.array(dtype=wp.vec3), query: Ball, j: int, n: int) 
     return n
 
 
-@wp.kernel
-def count_neighbours(
-    grid: CellGrid,
-    radius: float,
-    positions_in: wp.array(dtype=wp.vec3),
-    counts_out: wp.array(dtype=wp.int32),
-):
-    """Number of points within ``radius`` of each point, itself included."""
-    i = grid.order[wp.tid()]
-    x = positions_in[i]
-    counts_out[i] = wp.static(grid_loop(count_term))(grid, x, radius, positions_in, ball(x, radius), int(0))
+@functools.cache
+def count_neighbours_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """:data:`count_neighbours` for a box periodic along the flagged axes (images counted)."""
+    loop = grid_loop(count_term, periodic=periodic)
+
+    @wp.kernel(module="unique")
+    def count_neighbours(
+        grid: CellGrid,
+        radius: float,
+        positions_in: wp.array(dtype=wp.vec3),
+        counts_out: wp.array(dtype=wp.int32),
+    ):
+        """Number of points within ``radius`` of each point, itself included."""
+        i = grid.order[wp.tid()]
+        x = positions_in[i]
+        counts_out[i] = wp.static(loop)(grid, x, radius, positions_in, ball(x, radius), int(0))
+
+    return count_neighbours
+
+
+count_neighbours = count_neighbours_kernel()
+"""Number of points within ``radius`` of each point, itself included."""
 
 
 @wp.struct
@@ -366,23 +534,33 @@ def list_term(positions: wp.array(dtype=wp.vec3), query: ListQuery, j: int, n: i
     return n
 
 
-@wp.kernel
-def list_neighbours(
-    grid: CellGrid,
-    radius: float,
-    positions_in: wp.array(dtype=wp.vec3),
-    # Out: row i holds the neighbours of i (itself included), padded with -1.
-    neighbours_out: wp.array2d(dtype=wp.int32),
-    counts_out: wp.array(dtype=wp.int32),
-):
-    """Fixed-capacity neighbour lists; ``counts_out`` may exceed the row width (truncated)."""
-    i = grid.order[wp.tid()]
-    q = ListQuery()
-    q.x = positions_in[i]
-    q.r2 = radius * radius
-    q.i = i
-    q.rows = neighbours_out
-    counts_out[i] = wp.static(grid_loop(list_term))(grid, q.x, radius, positions_in, q, int(0))
+@functools.cache
+def list_neighbours_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """Fixed-capacity neighbour lists (row i: the neighbours of i, itself included, padded with
+    -1 by the caller); ``counts_out`` may exceed the row width (truncated). In a periodic box a
+    neighbour is listed once per image within ``radius``."""
+    loop = grid_loop(list_term, periodic=periodic)
+
+    @wp.kernel(module="unique")
+    def list_neighbours(
+        grid: CellGrid,
+        radius: float,
+        positions_in: wp.array(dtype=wp.vec3),
+        neighbours_out: wp.array2d(dtype=wp.int32),
+        counts_out: wp.array(dtype=wp.int32),
+    ):
+        i = grid.order[wp.tid()]
+        q = ListQuery()
+        q.x = positions_in[i]
+        q.r2 = radius * radius
+        q.i = i
+        q.rows = neighbours_out
+        counts_out[i] = wp.static(loop)(grid, q.x, radius, positions_in, q, int(0))
+
+    return list_neighbours
+
+
+list_neighbours = list_neighbours_kernel()
 
 
 @wp.kernel

@@ -18,6 +18,8 @@ Conventions (the same everywhere in this module):
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 # Rows of the N x M pair matrices are processed in blocks so that memory stays ~O(_BLOCK_PAIRS).
@@ -47,9 +49,28 @@ def _blocks(n_rows: int, n_cols: int):
         yield slice(start, min(n_rows, start + step))
 
 
+_PERIOD = np.zeros(3)
+"""Box lengths of the periodic axes (0: not periodic) while :func:`minimum_image` is active."""
+
+
+@contextlib.contextmanager
+def minimum_image(period):
+    """Within the block every pair vector is the minimum image ``r - L round(r / L)`` along each
+    axis with ``period`` L > 0 (a periodic box of those lengths; valid while h ≤ L/2)."""
+    global _PERIOD
+    saved, _PERIOD = _PERIOD, np.asarray(period, np.float64)
+    try:
+        yield
+    finally:
+        _PERIOD = saved
+
+
 def _pair_vectors(xi: np.ndarray, xj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """r_ij = x_i - x_j of shape (len(xi), len(xj), 3) and |r_ij| of shape (len(xi), len(xj))."""
+    """r_ij = x_i - x_j of shape (len(xi), len(xj), 3) and |r_ij| of shape (len(xi), len(xj))
+    (the minimum image inside :func:`minimum_image`)."""
     rvec = xi[:, None, :] - xj[None, :, :]
+    for a in np.flatnonzero(_PERIOD > 0.0):
+        rvec[..., a] -= _PERIOD[a] * np.round(rvec[..., a] / _PERIOD[a])
     r = np.sqrt(np.einsum("ijk,ijk->ij", rvec, rvec))
     return rvec, r
 

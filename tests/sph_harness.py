@@ -45,6 +45,7 @@ class Particles:
         box=None,
         cell_ratio=0.5,
         list_capacity=64,
+        periodic=k_neighbours.NOT_PERIODIC,
     ):
         n = len(positions)
         self.n, self.h, self.device = n, h, device
@@ -57,7 +58,8 @@ class Particles:
         self.v = wp.array(v.astype(np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
         self.boundary_mass = wp.zeros(n, dtype=float, device=device)
         lower, upper = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)) if box is None else box
-        self.neighbours = NeighbourGrid(lower, upper, cell_ratio * h, n, device)
+        self.periodic = tuple(periodic)
+        self.neighbours = NeighbourGrid(lower, upper, cell_ratio * h, n, device, periodic=self.periodic)
         self.neighbours.build(self.x)
         self.grid = self.neighbours.grid
         # Neighbour lists from the density kernel to the force kernel (slot order).
@@ -69,14 +71,15 @@ class Particles:
 
     def neighbour_counts(self) -> np.ndarray:
         out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        wp.launch(k_neighbours.count_neighbours, self.n, [self.grid, self.h, self.x, out], device=self.device)
+        kernel = k_neighbours.count_neighbours_kernel(self.periodic)
+        wp.launch(kernel, self.n, [self.grid, self.h, self.x, out], device=self.device)
         return out.numpy()
 
     def neighbour_lists(self, capacity=256) -> list[np.ndarray]:
         rows = wp.full((self.n, capacity), -1, dtype=wp.int32, device=self.device)
         counts = wp.zeros(self.n, dtype=wp.int32, device=self.device)
         wp.launch(
-            k_neighbours.list_neighbours,
+            k_neighbours.list_neighbours_kernel(self.periodic),
             self.n,
             [self.grid, self.h, self.x, rows, counts],
             device=self.device,
@@ -87,7 +90,9 @@ class Particles:
 
     def boundary_volume_mass(self, rest_density: float) -> np.ndarray:
         model = model_struct(self.device, smoothing_length=self.h, rest_density=rest_density)
-        wp.launch(k_boundary.compute_boundary_mass, self.n, [model, self.grid, self.state()], device=self.device)
+        wp.launch(
+            k_boundary.compute_boundary_mass, self.n, [model, self.grid, self.state()], device=self.device
+        )
         return self.boundary_mass.numpy()
 
     def state(self, density=None) -> State:
@@ -119,7 +124,7 @@ class Particles:
         clamp=False,
         walls="none",
     ):
-        kernel = k_density.density_pressure_kernel(eos, clamp, walls)
+        kernel = k_density.density_pressure_kernel(eos, clamp, walls, self.periodic)
         if eos == "tait":
             a, b = rest_density * sound_speed**2 / 7.0, 0.0
         else:
@@ -178,7 +183,9 @@ class Particles:
         artificial_viscosity=0.0,
         sound_speed=10.0,
     ) -> np.ndarray:
-        kernel = k_forces.fluid_forces_kernel(viscosity > 0.0, solids, walls, artificial_viscosity > 0.0)
+        kernel = k_forces.fluid_forces_kernel(
+            viscosity > 0.0, solids, walls, artificial_viscosity > 0.0, self.periodic
+        )
         out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         self._gather()
         model = model_struct(

@@ -131,6 +131,8 @@ def _type_text(tp: Any, path: str) -> str:
     item = _table_item(tp)
     if item is not None:
         return f"array of tables `[[{path}]]`"
+    if typing.get_origin(tp) is list:
+        return f"array of {_type_text(typing.get_args(tp)[0], path)}s"
     if dataclasses.is_dataclass(tp):
         return f"table `[{path}]`"
     raise TypeError(f"docs: no rendering for the config type {tp!r} at {path}")
@@ -140,6 +142,8 @@ def _choices(tp: Any) -> list[Any]:
     """Every Literal choice inside ``tp`` (through unions)."""
     if typing.get_origin(tp) is Literal:
         return list(typing.get_args(tp))
+    if typing.get_origin(tp) is list and _table_item(tp) is None:
+        return _choices(typing.get_args(tp)[0])
     args = _union_args(tp)
     if args is not None:
         return [c for a in args for c in _choices(a)]

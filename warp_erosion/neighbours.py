@@ -40,15 +40,28 @@ class NeighbourGrid:
     """Cells of ``cell_size`` (or coarser, see :func:`grid_shape`) over the box
     ``lower``–``upper`` for up to ``capacity`` particles.
 
+    ``periodic`` flags the axes (x, y, z) along which the box repeats: queries then see the
+    periodic images of the particles (kernels/neighbours.py, :func:`periodic_grid_loop`), and
+    the positions must lie in the box (the position kernel wraps them).
+
     Attributes:
         grid: the :class:`~warp_erosion.kernels.neighbours.CellGrid` the kernels take.
         order: ``order[k]`` is the particle in sorted slot k (valid after :meth:`build`).
         cell_size, dims: the cells' edge [m] and their count per axis.
     """
 
-    def __init__(self, lower, upper, cell_size: float, capacity: int, device: wp.DeviceLike = None):
+    def __init__(
+        self,
+        lower,
+        upper,
+        cell_size: float,
+        capacity: int,
+        device: wp.DeviceLike = None,
+        periodic: tuple[bool, bool, bool] = k_neighbours.NOT_PERIODIC,
+    ):
         if not cell_size > 0.0 or not math.isfinite(cell_size):
             raise ValueError(f"cell_size must be a positive number, got {cell_size}")
+        self.periodic = tuple(bool(p) for p in periodic)
         self.device = wp.get_device(device)
         self.capacity = int(capacity)
         self.cell_size, self.dims = grid_shape(lower, upper, cell_size, self.capacity)
@@ -66,6 +79,8 @@ class NeighbourGrid:
         g.dims = wp.vec3i(*self.dims)
         g.first = self.first
         g.order = self.order
+        extent = np.subtract(np.asarray(upper, np.float64), np.asarray(lower, np.float64))
+        g.period = wp.vec3(*(float(e) if p else 0.0 for e, p in zip(extent, self.periodic, strict=True)))
         self.grid = g
 
     @classmethod
@@ -121,7 +136,10 @@ class NeighbourGrid:
 
     def describe(self) -> str:
         nx, ny, nz = self.dims
-        return f"{nx}×{ny}×{nz} cells of {self.cell_size:g} m, particles sorted by cell at each build"
+        text = f"{nx}×{ny}×{nz} cells of {self.cell_size:g} m, particles sorted by cell at each build"
+        if any(self.periodic):
+            text += ", periodic along " + ", ".join(a for a, p in zip("xyz", self.periodic, strict=True) if p)
+        return text
 
     def count_within(self, positions: wp.array, radius: float) -> wp.array:
         """How many of ``positions`` lie within ``radius`` of each of them, itself included
@@ -132,7 +150,7 @@ class NeighbourGrid:
         counts = wp.zeros(n, dtype=wp.int32, device=self.device)
         if n:
             wp.launch(
-                k_neighbours.count_neighbours,
+                k_neighbours.count_neighbours_kernel(self.periodic),
                 n,
                 [self.grid, float(radius), positions, counts],
                 device=self.device,

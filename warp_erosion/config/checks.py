@@ -46,6 +46,7 @@ __all__ = [
     "file_name_problem",
     "fits_float32",
     "format_value",
+    "periodic_axes",
 ]
 
 
@@ -176,6 +177,48 @@ def _check_scale(scale, path: str) -> None:
 
 def _validate_domain(domain: DomainConfig, path: str) -> None:
     _check_box(domain.lower, domain.upper, path)
+    seen = [a for k, a in enumerate(domain.periodic) if a in domain.periodic[:k]]
+    if seen:
+        raise SceneError(
+            f"{path}.periodic = {list(domain.periodic)}: names axis {format_value(seen[0])} twice; "
+            'expected each of "x", "y", "z" at most once'
+        )
+
+
+def periodic_axes(domain: DomainConfig) -> tuple[bool, bool, bool]:
+    """(x, y, z) flags of ``[domain].periodic``."""
+    return tuple(a in domain.periodic for a in "xyz")  # type: ignore[return-value]
+
+
+def _check_periodic(config: SceneConfig) -> None:
+    """A periodic axis needs a box of at least 2 h along it (the images of one particle then
+    never fall within h of each other, and a particle never meets its own image), has no wall
+    (so the floor of ``walls = "floor"`` cannot be periodic), and the colour-field surface
+    tension, whose pass searches no periodic images, is refused with it."""
+    domain = config.domain
+    if not domain.periodic:
+        return
+    h = config.fluid.smoothing_length
+    for axis in domain.periodic:
+        a = "xyz".index(axis)
+        length = domain.upper[a] - domain.lower[a]
+        if not length >= 2.0 * h:
+            raise SceneError(
+                f"[domain].periodic = {list(domain.periodic)}: the box is {length:g} m along "
+                f"{axis}, less than 2 h = {2.0 * h:g} m (h = [fluid].smoothing_ratio × spacing); "
+                f"enlarge the box along {axis} or refine the spacing"
+            )
+    if domain.walls == "floor" and "y" in domain.periodic:
+        raise SceneError(
+            f'[domain].walls = "floor": the floor lies on y, which [domain].periodic = '
+            f'{list(domain.periodic)} makes periodic; use walls = "none" or drop "y"'
+        )
+    if config.fluid.surface_tension > 0.0:
+        raise SceneError(
+            f"[fluid].surface_tension = {config.fluid.surface_tension:g}: not supported in a periodic "
+            f"box ([domain].periodic = {list(domain.periodic)}): the colour-field pass sees no periodic "
+            "images; set surface_tension = 0 or periodic = []"
+        )
 
 
 USD_SUFFIXES = (".usdc", ".usda", ".usd")
@@ -360,6 +403,7 @@ def _validate_scene(config: SceneConfig, path: str) -> None:
     if not config.fluid.block:
         raise SceneError("[fluid.block]: the scene has no fluid; add at least one [[fluid.block]]")
     _check_unique_names(config)
+    _check_periodic(config)
     _check_speeds(config)
     _check_derived_float32(config)
     _check_render(config)

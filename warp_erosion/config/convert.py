@@ -61,7 +61,8 @@ def _type_name(tp: Any, meta: dict | None = None) -> str:
     if origin is tuple:
         return f"a list of {len(typing.get_args(tp))} numbers"
     if origin is list:
-        return "a list of tables"
+        (item,) = typing.get_args(tp)
+        return "a list of tables" if dataclasses.is_dataclass(item) else f"a list of {_type_name(item)}"
     if origin in (typing.Union, types.UnionType):
         return " or ".join(_type_name(a, meta) for a in typing.get_args(tp) if a is not type(None))
     if dataclasses.is_dataclass(tp):
@@ -199,15 +200,18 @@ def _check_limits(value: float, path: str, meta: dict) -> None:
         raise SceneError(f"{path} = {format_value(value)}: expected a value ≤ {le}")
 
 
+def _is_table(tp: Any) -> bool:
+    """A table or an array of tables (a list of plain values, e.g. axis names, is a value)."""
+    if typing.get_origin(tp) is list:
+        return dataclasses.is_dataclass(typing.get_args(tp)[0])
+    return dataclasses.is_dataclass(tp)
+
+
 def _key_path(parent: str, key: str, tp: Any) -> str:
     """``[fluid].viscosity`` style paths; nested tables become ``[fluid.block][0]``."""
     if not parent:
-        return f"[{key}]" if dataclasses.is_dataclass(tp) or typing.get_origin(tp) is list else key
-    if (
-        parent.startswith("[")
-        and parent.endswith("]")
-        and (dataclasses.is_dataclass(tp) or typing.get_origin(tp) is list)
-    ):
+        return f"[{key}]" if _is_table(tp) else key
+    if parent.startswith("[") and parent.endswith("]") and _is_table(tp):
         return f"{parent[:-1]}.{key}]"
     return f"{parent}.{key}"
 

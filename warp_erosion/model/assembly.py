@@ -26,6 +26,7 @@ import numpy as np
 import warp as wp
 
 from ..config import FluidBlock, FluidConfig, SceneConfig, SceneError, SolidConfig
+from ..config.checks import periodic_axes
 from ..kernels import neighbours as k_neighbours
 from ..kernels import solids as k_solids
 from ..mesh import MeshError, TriangleMesh
@@ -383,10 +384,11 @@ def _clear_of_walls(pts: np.ndarray, config: SceneConfig, where: str) -> np.ndar
         return pts
     gap = 0.5 * config.fluid.spacing * (1.0 - 1e-6)
     lower, upper = np.asarray(config.domain.lower), np.asarray(config.domain.upper)
+    walled = ~np.asarray(periodic_axes(config.domain))  # no wall on a periodic axis
     if walls == "floor":
         near = pts[:, 1] - lower[1] < gap
     else:
-        near = np.any((pts - lower < gap) | (upper - pts < gap), axis=1)
+        near = np.any(((pts - lower < gap) | (upper - pts < gap)) & walled, axis=1)
     if near.any():
         log.info("%s: dropped %d particles closer than half a spacing to a wall", where, int(near.sum()))
     return pts[~near]
@@ -420,7 +422,9 @@ def fluid_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], device=N
                 f"{fluid.spacing} m; make it larger or the spacing smaller"
             )
         outside = np.any((pts < lower) | (pts > upper), axis=1)
-        if config.domain.walls != "none" and outside.any():
+        if config.domain.walls == "none":  # only a periodic axis needs the particles in the box
+            outside = np.any(((pts < lower) | (pts > upper)) & periodic_axes(config.domain), axis=1)
+        if outside.any():
             bad = pts[np.argmax(outside)]
             raise SceneError(
                 f"{where}: {int(outside.sum())} of its {len(pts)} particles lie outside the domain "
@@ -491,6 +495,7 @@ def solid_particles(
         where = f"[solid][{k}]"
         placed = meshes[where]
         points, normals, depth, volume = _solid_samples(solid, where, placed, config.fluid, device)
+        _check_clear_of_seams(points, config, where, placed)
         if config.domain.walls != "none":
             outside = np.any((points < lower) | (points > upper), axis=1)
             if outside.any():
@@ -517,6 +522,24 @@ def solid_particles(
             )
         )
     return ParticleSet.concatenate(parts), objects
+
+
+def _check_clear_of_seams(points: np.ndarray, config: SceneConfig, where: str, placed: PlacedMesh) -> None:
+    """Solid samples must lie inside the box along a periodic axis: a solid crossing the seam is
+    not supported (its samples beyond a face would need wrapping, and the sampled lattice would not
+    join up across the seam), so such a scene is refused rather than run with a gap in the solid."""
+    axes = np.asarray(periodic_axes(config.domain))
+    if not axes.any() or len(points) == 0:
+        return
+    lower, upper = np.asarray(config.domain.lower), np.asarray(config.domain.upper)
+    outside = np.any(((points < lower) | (points >= upper)) & axes, axis=1)
+    if outside.any():
+        axis = "xyz"[int(np.argmax(np.any((points < lower) | (points >= upper), axis=0) & axes))]
+        raise SceneError(
+            f"{where}: {int(outside.sum())} of its {len(points)} samples lie beyond the box along the "
+            f"periodic axis {axis} (the placed mesh spans {np.round(placed.mesh.bounds, 3).tolist()}); a "
+            "solid crossing the periodic seam is not supported: keep it inside [domain] along that axis"
+        )
 
 
 def _inside_mesh(points: np.ndarray, mesh: TriangleMesh, device, x: wp.array | None = None) -> np.ndarray:

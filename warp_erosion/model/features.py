@@ -33,12 +33,19 @@ class Features:
     clamp_negative_pressure: bool
     adaptive: bool
     """``[simulation].time_step = "auto"``: dt chosen anew each frame."""
+    periodic: tuple[bool, bool, bool] = (False, False, False)
+    """``[domain].periodic`` as (x, y, z) flags: periodic images in every neighbour loop,
+    positions wrapped in the position kernel, no wall on those axes (all compiled in)."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
     @property
     def has_walls(self) -> bool:
         return self.walls != "none"
+
+    @property
+    def is_periodic(self) -> bool:
+        return any(self.periodic)
 
     @classmethod
     def of(cls, scene) -> Features:
@@ -56,5 +63,6 @@ class Features:
             eos=fluid.eos,
             clamp_negative_pressure=fluid.clamp_negative_pressure,
             adaptive=cfg.simulation.time_step == "auto",
+            periodic=tuple(a in cfg.domain.periodic for a in "xyz"),
             config=cfg,
         )

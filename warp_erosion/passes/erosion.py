@@ -10,7 +10,8 @@ from .registry import PassSpec
 
 def _erode(name: str):
     def launch(ws) -> None:
-        ws.launch(name, k_erosion.erode_solid_samples, [ws.model, ws.grid, ws.erosion_dt, ws.state.struct])
+        kernel = k_erosion.erosion_kernel(ws.features.periodic)
+        ws.launch(name, kernel, [ws.model, ws.grid, ws.erosion_dt, ws.state.struct])
 
     return launch
 
@@ -23,7 +24,8 @@ def _detach(ws) -> None:
 
 
 def _exposure(ws) -> None:
-    ws.launch("exposure", k_erosion.mark_exposed_samples, [ws.model, ws.grid, ws.state.struct])
+    kernel = k_erosion.exposure_kernel(ws.features.periodic)
+    ws.launch("exposure", kernel, [ws.model, ws.grid, ws.state.struct])
 
 
 def _erodible(sim) -> str:

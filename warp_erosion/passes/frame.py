@@ -92,7 +92,7 @@ def _count_fluid_in_solids(ws) -> None:
     count.zero_()
     ws.launch(
         "fluid_in_solids",
-        k_diagnostics.count_fluid_in_solids,
+        k_diagnostics.fluid_in_solids_kernel(ws.features.periodic),
         [ws.model, ws.grid, ws.state.struct, count],
     )
     wp.copy(count_host, count)

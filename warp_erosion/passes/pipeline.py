@@ -3,7 +3,7 @@
     setup        neighbour_grid, boundary_volume, gather, density_pressure, fluid_forces,
                  surface_tension, exposure
     frame start  reorder, neighbour_grid
-    step         xsph, integrate_positions (walls fused), neighbour_grid, gather,
+    step         xsph, integrate_positions (walls, periodic fused), neighbour_grid, gather,
                  density_pressure, fluid_forces, surface_tension, integrate_velocities, erosion
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
                  fluid_in_solids
@@ -20,6 +20,7 @@ from .sph import (
     INTEGRATE_POSITIONS,
     INTEGRATE_VELOCITIES,
     NEIGHBOUR_GRID,
+    PERIODIC,
     SURFACE_TENSION,
     WALLS,
     XSPH,
@@ -30,6 +31,7 @@ PIPELINE = (
     XSPH,
     INTEGRATE_POSITIONS,
     WALLS,
+    PERIODIC,
     NEIGHBOUR_GRID,
     EROSION_FLUSH,
     DETACH,

@@ -22,13 +22,14 @@ def _neighbour_grid(ws) -> None:
 
 
 def _xsph(ws) -> None:
-    ws.launch("xsph", k_integrate.compute_xsph_velocity, [ws.model, ws.grid, ws.state.struct])
+    kernel = k_integrate.xsph_kernel(ws.features.periodic)
+    ws.launch("xsph", kernel, [ws.model, ws.grid, ws.state.struct])
 
 
 def _integrate_positions(ws) -> None:
     f, g = ws.features, ws.neighbours
     g.begin()
-    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls)
+    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls, f.periodic)
     ws.launch(
         "integrate_positions",
         kernel,
@@ -43,7 +44,7 @@ def _gather(ws) -> None:
 
 def _density_pressure(ws) -> None:
     f = ws.features
-    kernel = k_density.density_pressure_kernel(f.eos, f.clamp_negative_pressure, f.walls)
+    kernel = k_density.density_pressure_kernel(f.eos, f.clamp_negative_pressure, f.walls, f.periodic)
     ws.launch("density_pressure", kernel, [ws.model, ws.grid, ws.packed, ws.state.struct])
 
 
@@ -61,7 +62,7 @@ def accelerations_out(ws):
 
 def _fluid_forces(ws) -> None:
     f = ws.features
-    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity)
+    kernel = k_forces.fluid_forces_kernel(f.viscosity, f.solids, f.walls, f.artificial_viscosity, f.periodic)
     out, integrate_dt = accelerations_out(ws)
     ws.launch(
         "fluid_forces",
@@ -80,7 +81,8 @@ def _integrate_velocities(ws) -> None:
 
 
 def _boundary_volume(ws) -> None:
-    ws.launch("boundary_volume", k_boundary.compute_boundary_mass, [ws.model, ws.grid, ws.state.struct])
+    kernel = k_boundary.boundary_mass_kernel(ws.features.periodic)
+    ws.launch("boundary_volume", kernel, [ws.model, ws.grid, ws.state.struct])
 
 
 def _dt_reason(sim) -> str:
@@ -156,6 +158,26 @@ WALLS = PassSpec(
     ),
     None,
     why_not=lambda sim: '[domain].walls = "none": no ghosts, no projection compiled in',
+    fused_into=lambda f: "integrate_positions",
+)
+
+
+def _periodic_axes(sim) -> str:
+    return ", ".join(f'"{a}"' for a in sim.config.domain.periodic)
+
+
+PERIODIC = PassSpec(
+    "periodic",
+    ("step",),
+    "integrate_positions",
+    lambda f: f.is_periodic,
+    lambda sim: (
+        f"[domain].periodic = [{_periodic_axes(sim)}]: positions wrapped into the box in the position "
+        "kernel; every neighbour loop sums the periodic images (the force pass searches the grid, "
+        "not the density pass's lists); no wall on those axes"
+    ),
+    None,
+    why_not=lambda sim: "[domain].periodic = []: a bounded box, no periodic image compiled in",
     fused_into=lambda f: "integrate_positions",
 )
 

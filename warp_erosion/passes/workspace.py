@@ -46,7 +46,9 @@ class Workspace:
         n = self.state.particle_count
         self.particle_count = n
         cfg = scene.config
-        self.neighbours = NeighbourGrid(cfg.domain.lower, cfg.domain.upper, cell_size, n, device)
+        self.neighbours = NeighbourGrid(
+            cfg.domain.lower, cfg.domain.upper, cell_size, n, device, periodic=features.periodic
+        )
         self.grid = self.neighbours.grid
         self.list_capacity = max(0, int(list_capacity))
         packed = Packed()
