@@ -438,10 +438,32 @@ def fluid_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], device=N
     return ParticleSet.concatenate(parts)
 
 
+def _faces_off_seams(mesh: TriangleMesh, seams: list[tuple[int, float]]) -> np.ndarray:
+    """The faces of ``mesh`` less those lying in a periodic seam plane ((axis, coordinate) in
+    ``seams``): a solid that spans a periodic box ends there on a face that is no surface (the
+    solid goes on through the seam), so depths and normals must not be measured to it."""
+    faces = np.asarray(mesh.faces)
+    if not seams or len(faces) == 0:
+        return faces
+    v = np.asarray(mesh.vertices, np.float64)[faces]  # (F, 3, 3)
+    scale = max(float(mesh.bounding_box_diagonal), 1e-12)
+    on_seam = np.zeros(len(faces), bool)
+    for axis, c in seams:
+        on_seam |= np.all(np.abs(v[:, :, axis] - c) <= 1e-6 * scale, axis=1)
+    kept = faces[~on_seam]
+    return kept if len(kept) else faces
+
+
 def _solid_samples(
-    solid: SolidConfig, where: str, placed: PlacedMesh, fluid: FluidConfig, device
+    solid: SolidConfig,
+    where: str,
+    placed: PlacedMesh,
+    fluid: FluidConfig,
+    device,
+    seams: list[tuple[int, float]] = (),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Sample one placed solid: (points, normals, depth, sample volume)."""
+    """Sample one placed solid: (points, normals, depth, sample volume); depths and normals are
+    measured to its faces off the periodic ``seams`` (:func:`_faces_off_seams`)."""
     mesh = placed.mesh
     spacing = solid.spacing or fluid.spacing
     with np.errstate(all="ignore"):
@@ -466,9 +488,10 @@ def _solid_samples(
             f"{where}: sampling the {solid.sampling} of {placed.label} at spacing "
             f"{spacing} m gave no sample; use a smaller spacing or a larger scale"
         )
+    faces = _faces_off_seams(mesh, seams)
     wmesh = wp.Mesh(
         points=wp.array(mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
-        indices=wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+        indices=wp.array(faces.reshape(-1), dtype=wp.int32, device=device),
     )
     pts = wp.array(np.asarray(points, np.float32), dtype=wp.vec3, device=device)
     depth = wp.zeros(len(points), dtype=float, device=device)
@@ -494,7 +517,13 @@ def solid_particles(
     for k, solid in enumerate(config.solid):
         where = f"[solid][{k}]"
         placed = meshes[where]
-        points, normals, depth, volume = _solid_samples(solid, where, placed, config.fluid, device)
+        seams = [
+            (a, c)
+            for a, on in enumerate(periodic_axes(config.domain))
+            if on
+            for c in (config.domain.lower[a], config.domain.upper[a])
+        ]
+        points, normals, depth, volume = _solid_samples(solid, where, placed, config.fluid, device, seams)
         _check_clear_of_seams(points, config, where, placed)
         if config.domain.walls != "none":
             outside = np.any((points < lower) | (points > upper), axis=1)

@@ -46,6 +46,7 @@ from .accuracy import (
     run_hydrostatic,
     run_sampling,
 )
+from .analytic import AnalyticPlan, analytic_markdown, analytic_study
 from .metrics import (
     binomial_mean_absolute_deviation,
     compare_front,
@@ -148,6 +149,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--render", default=None, metavar="JSON", help="run nothing: write the reports from a --json file"
     )
+    p.add_argument(
+        "--analytic-only",
+        action="store_true",
+        help="accuracy: run only the analytic flows (Taylor–Green, Poiseuille); their own report section",
+    )
     return p
 
 
@@ -241,6 +247,13 @@ def _run(args: argparse.Namespace, docs: Path | None) -> int:
     print(f"{args.study} study on {meta['device']}")
     run_all = _parallel_runner(args, device) if args.parallel else None
     if args.study == "accuracy":
+        analytic = analytic_study(device, AnalyticPlan.quick() if args.quick else AnalyticPlan())
+        section = analytic_markdown(analytic, meta)
+        print("\n" + section)
+        if docs is not None:
+            _write("--docs", lambda: write_report(docs / "accuracy.md", ACCURACY_INTRO, section, f"analytic_{meta['label']}"))
+        if args.analytic_only:
+            return 0
         plan = AccuracyPlan.quick() if args.quick else AccuracyPlan()
         results: Any = accuracy_study(device, plan, run_all=run_all)
     else:
