@@ -252,7 +252,7 @@ def hash_grid_loop(term):
 
 
 # --------------------------------------------------------------------------------------------------
-# Periodic boxes: the same traversal over the images of the box (docs/physics.md §14)
+# Periodic boxes: the same traversal over the images of the box (docs/physics.md §15)
 # --------------------------------------------------------------------------------------------------
 
 

@@ -102,7 +102,7 @@ class DomainConfig:
     periodic: list[Literal["x", "y", "z"]] = param(
         doc='Axes along which the box repeats (e.g. ["x", "z"]): a particle leaving through one '
         "face comes back through the opposite one, and the neighbour search sees the periodic "
-        "images (docs/physics.md §14). No wall stands on a periodic axis, whatever `walls` says; "
+        "images (docs/physics.md §15). No wall stands on a periodic axis, whatever `walls` says; "
         "the box must be at least 2 h long along it. Empty: a bounded box (nothing periodic is "
         "compiled).",
         factory=list,
