@@ -45,7 +45,8 @@ def gather_sorted_particles(grid: CellGrid, dt: float, state: State, packed: Pac
 
     Each candidate of a density query then costs one contiguous 16-byte load, and one of a
     force query two: neither loop reads through the sort's index. A fluid particle lends its
-    mass, a solid sample its boundary mass Ψ_b, an inactive slot nothing.
+    mass, a solid sample its boundary mass Ψ_b, an inactive slot nothing; a solid sample also
+    packs its outward normal and depth (``surface``), which the no-slip viscous term reads.
     """
     k = wp.tid()
     i = grid.order[k]
@@ -55,6 +56,8 @@ def gather_sorted_particles(grid: CellGrid, dt: float, state: State, packed: Pac
         lent = state.mass[i]
     elif phase == SOLID:
         lent = state.boundary_mass[i]
+        n = state.normals[i]
+        packed.surface[k] = wp.vec4(n[0], n[1], n[2], state.depth[i])
     x = state.positions[i]
     v = state.velocities[i] + state.accelerations[i] * dt
     packed.points[k] = wp.vec4(x[0], x[1], x[2], lent)

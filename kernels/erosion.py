@@ -1,16 +1,26 @@
 """Erosion of solid samples by the fluid (docs/physics.md §10; not implemented in the seed paper).
 
-Excess-shear-stress law: each solid sample b keeps the fraction ``remaining_b`` of its material.
-The fluid's velocity near b, ``v̄_b = Σ_i V_i v_i W(r_bi)`` (V_i = m_i/ρ_i, fluid neighbours
-only), is split along the sample's outward normal n_b; its tangential part gives the wall shear
-stress ``τ_b = μ |v̄_t| / d`` with d = h/2, the distance over which the no-slip solid brings the
-fluid to rest. Then ``d remaining_b / dt = -k (τ_b - τ_c,b)`` where τ_b > τ_c,b. v̄ is not
-normalised by Σ V W on purpose: a sample only half wetted (at a flat interface Σ V W ≈ 1/2) or
-buried under other samples sees proportionally less of the flow.
+**Wall shear stress.** At a solid sample b (outward normal n_b, depth d_b below its mesh's
+surface) each fluid neighbour j has a distance ``d_j = (x_j - x_b)·n_b - d_b`` from the sample's
+tangent plane (the no-slip wall, docs/physics.md §9) and a tangential velocity
+``v_t,j = v_j - (v_j·n_b) n_b``. With ``w_j = V_j W_poly6(r_bj)`` (V_j = m_j/ρ_j):
 
-``remaining_b`` stays in [0, 1]: the law's decrement is clamped at 0. Once it reaches 0 the
+- ``shear_model = "laminar"``: ``τ_b = μ |Σ_j w_j d_j v_t,j| / Σ_j w_j d_j²`` — the kernel-weighted
+  least-squares slope of v_t against d through the wall (v_t = 0 at d = 0), exact for a linear
+  near-wall profile ``v_t = γ d`` (τ = μγ) whatever the weights, so a half-wetted sample needs no
+  normalisation; a fluid particle at the wall plane (d → 0, at an edge the flow turns round, say)
+  weighs nothing, where a ratio Σ w v_t / Σ w d would divide its slip velocity by ~0;
+- ``shear_model = "log_law"`` (a smooth-wall function, as hydraulic engineering's excess-shear
+  laws assume): the same weights' means ``U = |Σ w d v_t| / Σ w d`` at ``y = Σ w d² / Σ w d``
+  (so that μU/y is the laminar τ) give the friction velocity u* of
+  ``U/u* = (1/κ) ln(y u*/ν) + B`` (κ = 0.41, B = 5.2; a few Newton steps), and ``τ_b = ρ0 u*²``;
+  below y⁺ = 11.06, where the two laws meet, the viscous sublayer's ``u⁺ = y⁺`` is kept, which
+  is the laminar τ.
+
+**Excess-shear-stress law** (Partheniades 1965): ``d remaining_b / dt = -k (τ_b - τ_c,b)`` where
+τ_b > τ_c,b. ``remaining_b`` stays in [0, 1]: the decrement is clamped at 0. Once it reaches 0 the
 sample detaches (:func:`detach_eroded_samples`): it becomes a fluid particle, keeping its mass,
-and moves off with the local fluid velocity (the Shepard average ``v̄_b / Σ V W``).
+and moves off with the local fluid velocity (the Shepard average ``Σ w v / Σ w``).
 """
 
 import functools
@@ -25,27 +35,86 @@ from .smoothing import w_poly6
 
 wp.set_module_options({"enable_backward": False})
 
+KARMAN = wp.constant(0.41)
+"""κ, von Kármán's constant of the log law."""
+LOG_LAW_B = wp.constant(5.2)
+"""B, the smooth-wall log law's additive constant."""
+LOG_LAW_Y_PLUS = wp.constant(11.06)
+"""y⁺ where the viscous sublayer's u⁺ = y⁺ meets u⁺ = ln(y⁺)/κ + B (κ = 0.41, B = 5.2)."""
+NEWTON_STEPS = 8
+"""Newton steps of the log law (from the sublayer's u*, left of the root: quadratic convergence
+after the first step; 8 reach float32 round-off for y⁺ up to 1e6)."""
+
 
 @wp.struct
 class SampleQuery:
     x: wp.vec3
     h: float
+    normal: wp.vec3
+    depth: float
+
+
+@wp.struct
+class NearWallSums:
+    """Σ w v, Σ w (the Shepard velocity), Σ w d v_t, Σ w d, Σ w d² over a sample's fluid
+    neighbours."""
+
+    v: wp.vec3
+    w: float
+    dv_t: wp.vec3
+    wd: float
+    wd2: float
 
 
 @wp.func
-def fluid_velocity_term(state: State, q: SampleQuery, i: int, acc: wp.vec4) -> wp.vec4:
-    """A fluid neighbour's V_i W v_i (xyz) and V_i W (w) at a solid sample."""
-    r2 = wp.length_sq(q.x - state.positions[i])
+def fluid_velocity_term(state: State, q: SampleQuery, i: int, acc: NearWallSums) -> NearWallSums:
+    """A fluid neighbour's w = V_i W, w v_i, w d_i v_t,i, w d_i and w d_i² at a solid sample
+    (d_i clamped at 0: fluid behind the tangent plane counts as on it)."""
+    r = state.positions[i] - q.x
+    r2 = wp.length_sq(r)
     if r2 < q.h * q.h and state.phase[i] == FLUID:  # distance first: most candidates are beyond h
         w = state.mass[i] / state.density[i] * w_poly6(r2, q.h)
-        v = wp.vec3(acc[0], acc[1], acc[2]) + w * state.velocities[i]
-        return wp.vec4(v[0], v[1], v[2], acc[3] + w)
+        v = state.velocities[i]
+        wd = w * wp.max(wp.dot(r, q.normal) - q.depth, 0.0)
+        out = acc
+        out.v = acc.v + w * v
+        out.w = acc.w + w
+        out.dv_t = acc.dv_t + wd * (v - wp.dot(v, q.normal) * q.normal)
+        out.wd = acc.wd + wd
+        out.wd2 = acc.wd2 + wd * wp.max(wp.dot(r, q.normal) - q.depth, 0.0)
+        return out
     return acc
 
 
+@wp.func
+def laminar_shear(mu: float, dv_sum: float, wd2_sum: float) -> float:
+    """τ = μ |Σ w d v_t| / Σ w d² (0 without fluid off the wall)."""
+    if wd2_sum > 0.0:
+        return mu * dv_sum / wd2_sum
+    return 0.0
+
+
+@wp.func
+def log_law_friction_velocity(u: float, y: float, nu: float) -> float:
+    """u* of the smooth-wall log law ``u/u* = (1/κ) ln(y u*/ν) + B`` for the velocity u at distance
+    y, or the viscous sublayer's ``sqrt(ν u / y)`` where its y⁺ ≤ 11.06. Newton on
+    ``f(u*) = u* (ln(y u*/ν)/κ + B) - u`` (increasing and convex), from the sublayer's u*."""
+    if not (u > 0.0 and y > 0.0 and nu > 0.0):
+        return 0.0
+    u_star = wp.sqrt(nu * u / y)
+    if y * u_star / nu <= LOG_LAW_Y_PLUS:
+        return u_star
+    for _ in range(NEWTON_STEPS):
+        log_term = wp.log(y * u_star / nu)
+        f = u_star * (log_term / KARMAN + LOG_LAW_B) - u
+        u_star = u_star - f / ((log_term + 1.0) / KARMAN + LOG_LAW_B)
+    return u_star
+
+
 @functools.cache
-def erosion_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
-    """:data:`erode_solid_samples`, summing the periodic images along the flagged axes."""
+def erosion_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC, log_law: bool = False):
+    """:data:`erode_solid_samples`, summing the periodic images along the flagged axes; with
+    ``log_law`` the wall function of ``[erosion].shear_model = "log_law"`` is compiled in."""
     loop = grid_loop(fluid_velocity_term, periodic=periodic)
 
     @wp.kernel(module="unique")
@@ -61,15 +130,21 @@ def erosion_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
         q = SampleQuery()
         q.x = state.positions[b]
         q.h = model.smoothing_length
-        acc = wp.static(loop)(grid, q.x, q.h, state, q, wp.vec4(0.0))
-        v_sum = wp.vec3(acc[0], acc[1], acc[2])
-        w_sum = acc[3]
-        n = state.normals[b]
-        v_t = v_sum - wp.dot(v_sum, n) * n
-        tau = model.viscosity * wp.length(v_t) / (0.5 * q.h)
+        q.normal = state.normals[b]
+        q.depth = state.depth[b]
+        sums = wp.static(loop)(grid, q.x, q.h, state, q, NearWallSums())
+        dv_sum = wp.length(sums.dv_t)
+        tau = float(0.0)
+        if wp.static(log_law):
+            if sums.wd > 0.0:
+                nu = model.viscosity / model.rest_density
+                u_star = log_law_friction_velocity(dv_sum / sums.wd, sums.wd2 / sums.wd, nu)
+                tau = model.rest_density * u_star * u_star
+        else:
+            tau = laminar_shear(model.viscosity, dv_sum, sums.wd2)
         state.shear_stress[b] = tau
-        if w_sum > 0.0:
-            state.fluid_velocity[b] = v_sum / w_sum
+        if sums.w > 0.0:
+            state.fluid_velocity[b] = sums.v / sums.w
         excess = tau - state.critical_stress[b]
         if excess > 0.0:
             # Clamped at 0: a sample cannot lose more material than it has. The law's overshoot in

@@ -6,7 +6,10 @@
 * gravity: ``a_g = g`` (the paper's ``f_g = ρ_i g`` divided by ρ_i);
 * walls: ghost particles, the mirror images of the fluid near each wall (boundary.py);
 * solids (Akinci et al. 2012): pressure mirrored onto the boundary sample,
-  ``a = -Σ_b Ψ_b (2 p_i/ρ_i²) ∇W_spiky``, and friction as viscosity against a solid at rest;
+  ``a = -Σ_b Ψ_b (2 p_i/ρ_i²) ∇W_spiky``, and friction as viscosity against a no-slip wall at
+  the solid's surface: the sample, at depth d_b behind it, is given Morris et al. (1997)'s
+  extrapolated velocity ``v_b = -(d_b/d_i) v_i`` (d_i the fluid particle's distance from the
+  sample's tangent plane), so ``v_i - v_b = β v_i`` with ``β = min(1 + d_b/d_i, β_max)``;
 * surface tension (colour field): ``n_i = Σ_j m_j/ρ_j ∇W_poly6``,
   ``a_t = -σ ∇²c_i n_i / (|n_i| ρ_i)`` where ``|n_i| h`` exceeds the interior threshold.
 
@@ -56,11 +59,32 @@ def monaghan_pi(
     return -alpha * sound_speed * mu / (0.5 * (rho_i + rho_j))
 
 
+NO_SLIP_BETA_MAX = wp.constant(3.0)
+"""β_max of Morris et al. (1997)'s no-slip factor β = min(1 + d_b/d_i, β_max): it bounds the
+friction of a fluid particle that comes close to (or behind) a sample's tangent plane, where
+d_b/d_i diverges. Morris used 1.5; chosen here by the Poiseuille channel between volume-sampled
+slabs (docs/physics.md §9): the fluid-facing sample layer at d_b = s/2 and the first fluid layer at
+d_i = s/2 need β = 2, the second sample layer β = 4."""
+
+
+@wp.func
+def no_slip_factor(r: wp.vec3, normal: wp.vec3, depth: float) -> float:
+    """Morris et al. 1997's β = min(1 + d_b/d_i, β_max) for a fluid particle at r from a solid
+    sample of outward normal n and depth d_b below the surface: ``d_i = r·n - d_b``, its distance
+    from the sample's tangent plane (β_max where d_i ≤ d_b/(β_max - 1), behind the plane included).
+    A sample on the surface (d_b = 0: a surface-sampled solid) gives 1, a wall at rest."""
+    d_i = wp.dot(r, normal) - depth
+    if d_i * (NO_SLIP_BETA_MAX - 1.0) > depth:
+        return 1.0 + depth / d_i
+    return NO_SLIP_BETA_MAX
+
+
 @wp.func
 def solid_acceleration(
     r: wp.vec3,
     h: float,
     psi: float,
+    no_slip: float,
     p_term_i: float,
     v_i: wp.vec3,
     rho_i: float,
@@ -73,7 +97,9 @@ def solid_acceleration(
     """Acceleration of a fluid particle from one solid sample (or its wall image) at -r.
 
     Akinci 2012 with the pressure mirrored (p_b = p_i, ρ_b = ρ_i), friction as viscosity
-    against a solid at rest, and the artificial viscosity a fluid neighbour at rest would give.
+    against the sample moving at Morris's extrapolated ``v_b = (1 - β) v_i`` (``no_slip`` = β,
+    :func:`no_slip_factor`), and the artificial viscosity a fluid neighbour at rest would give:
+    ``a = -Ψ_b (2 p_i/ρ_i² + Π) ∇W_spiky - μ_b Ψ_b β/(ρ_i ρ0) ∇²W_visc v_i``.
     """
     r2 = wp.dot(r, r)
     if not (r2 < h * h):
@@ -82,7 +108,17 @@ def solid_acceleration(
     if with_alpha:
         coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
     lap = lap_w_viscosity(wp.sqrt(r2), h)
-    return -coef * grad_w_spiky(r, h) - (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
+    friction = boundary_viscosity * psi * no_slip / (rho_i * rest_density) * lap
+    return -coef * grad_w_spiky(r, h) - friction * v_i
+
+
+@wp.struct
+class SolidNeighbour:
+    """A solid sample's part of the solid term: Ψ_b, outward normal, depth below the surface."""
+
+    psi: float
+    normal: wp.vec3
+    depth: float
 
 
 @wp.struct
@@ -146,11 +182,13 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
         return out
 
     @wp.func
-    def solid_term(psi: float, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
+    def solid_term(b: SolidNeighbour, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
+        r = q.x - image
         return a + solid_acceleration(
-            q.x - image,
+            r,
             q.h,
-            psi,
+            b.psi,
+            no_slip_factor(r, reflect_velocity(b.normal, m), b.depth),
             q.p_term,
             q.v,
             q.rho,
@@ -200,8 +238,13 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
                 )
         if wp.static(with_solids):
             if phase_j == SOLID:  # the sample (m = 0) and its wall images
+                s4 = packed.surface[j]
+                b = SolidNeighbour()
+                b.psi = m_j
+                b.normal = wp.vec3(s4[0], s4[1], s4[2])
+                b.depth = s4[3]
                 out = wp.static(wall_image_loop(solid_term))(
-                    x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, m_j, q, out
+                    x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, b, q, out
                 )
         return out
 

@@ -57,6 +57,9 @@ class Packed:
     """Predicted velocity v + a dt, and the phase."""
     terms: wp.array(dtype=wp.vec2)
     """(p/ρ², ρ) of each fluid particle."""
+    surface: wp.array(dtype=wp.vec4)
+    """Solid samples: outward unit normal and depth d_b below the mesh surface [m], for the
+    no-slip wall of the viscous term (Morris et al. 1997); empty in a scene without solids."""
     neighbours: wp.array(dtype=wp.int32)
     """Entry m of slot k at m × slots + k; capacity = len / slots."""
     neighbour_count: wp.array(dtype=wp.int32)

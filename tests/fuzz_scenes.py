@@ -310,7 +310,7 @@ def sensible_scene(draw) -> dict:
     # Mostly the list; sometimes one bare table (an array of one) or none at all.
     fluid["block"] = [blocks, blocks, blocks[0], [], blocks, blocks][draw(st.integers(0, 5))]
     data: dict[str, Any] = {"domain": domain, "fluid": fluid}
-    for path in ("simulation", "output", "render"):
+    for path in ("simulation", "output", "render", "erosion"):
         if draw(st.booleans()):
             data[path] = draw(generic_table(path))
     solids = [draw(solid_table(upper, k)) for k in range(draw(st.integers(0, 2)))]
@@ -328,7 +328,7 @@ def sensible_scene(draw) -> dict:
 def _tables_of(data: dict) -> list[tuple[str, dict]]:
     """(path, table dict) of every table in a scene dict, the top level as ""."""
     out = [("", data)]
-    for key in ("simulation", "domain", "fluid", "output", "render"):
+    for key in ("simulation", "domain", "fluid", "erosion", "output", "render"):
         if isinstance(data.get(key), dict):
             out.append((key, data[key]))
     fluid = data.get("fluid")

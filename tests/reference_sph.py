@@ -409,6 +409,85 @@ def boundary_pressure_acceleration(
     return acc
 
 
+def no_slip_factor(rvec, normals, depth, beta_max: float) -> np.ndarray:
+    """Morris et al. 1997's β = min(1 + d_b/d_i, β_max), d_i = r·n_b - d_b (r = x_i - x_b), for
+    pairs (rows: fluid, columns: solid); β_max where d_i ≤ 0."""
+    d_i = np.einsum("ijk,jk->ij", rvec, normals) - depth[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        beta = 1.0 + depth[None, :] / d_i
+    return np.where((d_i > 0.0) & (beta < beta_max), beta, beta_max)
+
+
+def boundary_friction_acceleration(
+    fluid_pos,
+    fluid_vel,
+    rho,
+    solid_pos,
+    solid_psi,
+    normals,
+    depth,
+    mu_b: float,
+    rho0: float,
+    h: float,
+    beta_max: float,
+):
+    """Friction of a no-slip solid on fluid particles, shape (N, 3): viscosity against each sample
+    moving at Morris's extrapolated ``v_b = (1 - β) v_i``:
+
+        ``a_i = -Σ_b μ_b Ψ_b β_ib / (ρ_i ρ0) ∇²W_visc(r_ib) v_i``.
+    """
+    xf, xb = _as_points(fluid_pos), _as_points(solid_pos)
+    vf = np.asarray(fluid_vel, np.float64)
+    rho = _as_vector(rho, len(xf), "rho")
+    psi = _as_vector(solid_psi, len(xb), "solid_psi")
+    nb = np.asarray(normals, np.float64).reshape(len(xb), 3)
+    db = _as_vector(depth, len(xb), "depth")
+    acc = np.zeros((len(xf), 3))
+    for rows in _blocks(len(xf), len(xb)):
+        rvec, r = _pair_vectors(xf[rows], xb)
+        coef = lap_w_viscosity(r, h) * no_slip_factor(rvec, nb, db, beta_max) @ psi
+        acc[rows] = -(mu_b / (rho[rows] * rho0) * coef)[:, None] * vf[rows]
+    return acc
+
+
+def wall_shear_sums(sample_pos, normals, depth, fluid_pos, fluid_vel, volume, h: float):
+    """Per solid sample: (|Σ w d v_t|, Σ w d, Σ w d², Σ w) with w = V_j W_poly6(r_bj), v_t the fluid
+    velocity tangential to n_b and d = max((x_j - x_b)·n_b - d_b, 0), over fluid neighbours."""
+    xb, xf = _as_points(sample_pos), _as_points(fluid_pos)
+    nb = np.asarray(normals, np.float64).reshape(len(xb), 3)
+    vf = np.asarray(fluid_vel, np.float64)
+    out = np.zeros((len(xb), 4))
+    for rows in _blocks(len(xb), len(xf)):
+        rvec, r = _pair_vectors(xb[rows], xf)  # x_b - x_j
+        w = w_poly6(r, h) * volume[None, :]
+        n = nb[rows]
+        v_t = vf[None, :, :] - np.einsum("jk,ik->ij", vf, n)[:, :, None] * n[:, None, :]
+        d = np.maximum(-np.einsum("ijk,ik->ij", rvec, n) - depth[rows, None], 0.0)
+        out[rows, 0] = np.linalg.norm(np.einsum("ij,ijk->ik", w * d, v_t), axis=1)
+        out[rows, 1] = (w * d).sum(1)
+        out[rows, 2] = (w * d * d).sum(1)
+        out[rows, 3] = w.sum(1)
+    return out
+
+
+def log_law_friction_velocity(u: float, y: float, nu: float, kappa=0.41, b=5.2, y_plus_lam=11.06) -> float:
+    """u* of u/u* = ln(y u*/ν)/κ + B by bisection in float64, or the viscous sublayer's
+    sqrt(ν u/y) where that gives y⁺ ≤ ``y_plus_lam``."""
+    if u <= 0.0 or y <= 0.0:
+        return 0.0
+    lam = np.sqrt(nu * u / y)
+    if y * lam / nu <= y_plus_lam:
+        return float(lam)
+    lo, hi = lam, u  # f(lam) < 0 < f(u) in the log region (ln(y u/ν)/κ + B > 1 there)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid * (np.log(y * mid / nu) / kappa + b) - u > 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
 # --------------------------------------------------------------------------------------------------
 # Lattices
 # --------------------------------------------------------------------------------------------------

@@ -46,6 +46,8 @@ class Particles:
         cell_ratio=0.5,
         list_capacity=64,
         periodic=k_neighbours.NOT_PERIODIC,
+        normals=None,
+        depth=None,
     ):
         n = len(positions)
         self.n, self.h, self.device = n, h, device
@@ -57,6 +59,11 @@ class Particles:
         v = np.zeros((n, 3)) if velocities is None else np.asarray(velocities)
         self.v = wp.array(v.astype(np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
         self.boundary_mass = wp.zeros(n, dtype=float, device=device)
+        # Solid samples' outward normals and depths (the no-slip viscous term, erosion's τ).
+        nrm = np.zeros((n, 3)) if normals is None else np.asarray(normals)
+        self.normals = wp.array(nrm.astype(np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
+        self.depth = wp.array(np.zeros(n) if depth is None else np.asarray(depth), dtype=float, device=device)
+        self.surface = wp.zeros(n, dtype=wp.vec4, device=device)
         lower, upper = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)) if box is None else box
         self.periodic = tuple(periodic)
         self.neighbours = NeighbourGrid(lower, upper, cell_ratio * h, n, device, periodic=self.periodic)
@@ -103,13 +110,14 @@ class Particles:
             setattr(st, name, wp.zeros(n, dtype=dtype, device=d))
         st.positions, st.velocities, st.mass, st.phase = self.x, self.v, self.mass, self.phase
         st.boundary_mass = self.boundary_mass
+        st.normals, st.depth = self.normals, self.depth
         st.object_id = wp.zeros(n, dtype=wp.int32, device=d)
         st.density = density if density is not None else wp.zeros(n, dtype=float, device=d)
         return st
 
     def packed(self) -> Packed:
         pk = Packed()
-        pk.points, pk.motion, pk.terms = self.points, self.motion, self.terms
+        pk.points, pk.motion, pk.terms, pk.surface = self.points, self.motion, self.terms, self.surface
         pk.neighbours, pk.neighbour_count = self.lists, self.list_counts
         return pk
 

@@ -182,5 +182,7 @@ def test_meshes_in_memory_and_paths_are_accepted_from_python(tmp_path):
 def test_load_scene_config_takes_a_built_in_scene_name():
     config = load_scene_config("bunny_erosion")
     assert config.name == "bunny_erosion" and config.solid[0].mesh == "bunny"
-    with pytest.raises(SceneError, match="no built-in scene 'bunny_erosio'; built-in scenes: bunny_erosion"):
+    with pytest.raises(
+        SceneError, match="no built-in scene 'bunny_erosio'; built-in scenes: (\\w+, )*bunny_erosion, "
+    ):
         load_scene_config("bunny_erosio")

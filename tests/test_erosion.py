@@ -101,11 +101,14 @@ def test_hard_object_launches_no_erosion_kernel(device):
 
 
 def test_fluid_at_rest_on_a_solid_does_not_erode_it(device):
-    sim = Simulation(_scene(SLAB, device), device)
+    # The settling flow (|v| up to 0.4 m/s as the layer finds its rest) shears the slab at up to
+    # 1.1 Pa by μ du/dy at the wall (0.065 Pa by the former estimate μ |Σ w v_t| / (h/2), which read
+    # 15-25× low here): τ_c = 3 Pa lies above it.
+    sim = Simulation(_scene(SLAB, device, critical_stress=3.0), device)
     sim.run(seconds=0.4)
     st = sim.state.numpy(("remaining", "phase", "shear_stress"))
     solid = st["phase"] == SOLID
-    assert st["shear_stress"][solid].max() < 0.3  # below τ_c: settling flow only
+    assert 0.0 < st["shear_stress"][solid].max() < 3.0  # below τ_c: settling flow only
     assert np.all(st["remaining"][solid] == 1.0)
     assert sim.detached_count == 0
 

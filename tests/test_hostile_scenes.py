@@ -130,6 +130,18 @@ CORPUS: dict[str, tuple[dict, str]] = {
         _solid(erosion_rate=1e39),
         r"\[solid\]\[0\]\.erosion_rate = 1e\+39: expected a number that float32",
     ),
+    "unknown shear model": (
+        _scene(erosion={"shear_model": "turbulent"}),
+        r'\[erosion\]\.shear_model = "turbulent": expected one of "laminar", "log_law"',
+    ),
+    "unknown erosion key": (
+        _scene(erosion={"shear": "log_law"}),
+        r'\[erosion\]\.shear: unknown key \(did you mean "shear_model"\?\)',
+    ),
+    "log-law stress times erosion rate times dt": (
+        {**_solid(erosion_rate=1e36), "erosion": {"shear_model": "log_law"}},
+        r"\[solid\]\[0\]\.erosion_rate = 1e\+36: erosion_rate × τ × dt",
+    ),
     "erosion rate times stress times dt": (
         _solid(erosion_rate=1e38),
         r"\[solid\]\[0\]\.erosion_rate = 1e\+38: erosion_rate × τ × dt",
@@ -226,6 +238,10 @@ def test_solver_bytes_per_particle_match_the_measured_layout():
     # docs/performance.md: 535 B per particle measured (arrays the solver holds, neighbour grid
     # included) at h = 2 spacings; the estimate leaves out only the grid's cells.
     assert assembly.solver_bytes_per_particle(2.0) == pytest.approx(535, rel=0.01)
+    # A scene with solids also packs each sample's normal and depth (Packed.surface, vec4).
+    assert (
+        assembly.solver_bytes_per_particle(2.0, solids=True) - assembly.solver_bytes_per_particle(2.0) == 16
+    )
     # Longer neighbour lists at h = 3 spacings: 4 B × (176 - 56) entries more.
     assert assembly.solver_bytes_per_particle(3.0) - assembly.solver_bytes_per_particle(2.0) == 4 * 120
 

@@ -40,6 +40,7 @@ from .load import builtin_scene_path, load_scene_config, scene_path, validate_co
 from .schema import (
     MAX_IMAGE_SIDE,
     DomainConfig,
+    ErosionConfig,
     FluidBlock,
     FluidConfig,
     OutputConfig,
@@ -61,6 +62,7 @@ __all__ = [
     "TABLE_CHECKS",
     "USD_SUFFIXES",
     "DomainConfig",
+    "ErosionConfig",
     "FluidBlock",
     "FluidConfig",
     "OutputConfig",

@@ -353,8 +353,9 @@ def _check_speeds(config: SceneConfig) -> None:
 def _check_derived_float32(config: SceneConfig) -> None:
     """Quantities the kernels form from several keys must fit float32 too, each blamed on the key
     that makes it large. Scales, not bounds: c²/h is the pressure acceleration's order of
-    magnitude, 2 μ v_max / h the largest wall shear stress (kernels/erosion.py: τ = μ |v_t| / (h/2)),
-    1/fps the longest step."""
+    magnitude, 2 μ v_max / h the laminar wall shear stress (kernels/erosion.py: τ = μ du/dy, the
+    near-wall fluid some h/2 from the wall) and, with the log law, ρ0 (v_max/11.06)² (in its log
+    region u⁺ = u/u* ≥ 11.06), 1/fps the longest step."""
     fluid, sim = config.fluid, config.simulation
     h, rho, c, k, vmax = (
         fluid.smoothing_length,
@@ -383,10 +384,13 @@ def _check_derived_float32(config: SceneConfig) -> None:
             ("[fluid].stiffness", k, "stiffness × ρ0, the ideal-gas pressure scale", k * rho),
             ("[fluid].stiffness", k, "stiffness/h, the pressure acceleration scale", k / h),
         ]
+    tau = 2.0 * mu * vmax / h
+    if config.erosion.shear_model == "log_law":
+        tau = max(tau, rho * (vmax / 11.06) ** 2)
     for j, s in enumerate(config.solid):
         terms += [
             (f"[solid][{j}].erosion_rate", s.erosion_rate, "erosion_rate × τ × dt at the largest "
-             "shear stress over a frame", s.erosion_rate * (2.0 * mu * vmax / h) * dt),
+             "shear stress over a frame", s.erosion_rate * tau * dt),
             (f"[solid][{j}].hardening", s.hardening, "critical_stress + hardening × depth across the "
              "domain", s.critical_stress + s.hardening * diagonal),
         ]

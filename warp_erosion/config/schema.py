@@ -249,6 +249,19 @@ class SolidConfig:
 
 
 @dataclass
+class ErosionConfig:
+    """``[erosion]``: how the erosion law reads the wall shear stress (docs/physics.md §10)."""
+
+    shear_model: Literal["laminar", "log_law"] = param(
+        "laminar",
+        'Wall shear stress τ of the excess-shear law: "laminar", μ du/dy from the near-wall '
+        'velocity gradient; "log_law", ρ u*² with the friction velocity u* of the smooth-wall '
+        "log law u/u* = ln(y u*/ν)/κ + B (κ = 0.41, B = 5.2; the laminar τ below y⁺ = 11), so "
+        "that erosion_rate and critical_stress can take published values for real materials.",
+    )
+
+
+@dataclass
 class OutputConfig:
     """``[output]``: what the run writes."""
 
@@ -342,5 +355,6 @@ class SceneConfig:
     domain: DomainConfig = param(doc="Domain box and walls.", factory=DomainConfig)
     fluid: FluidConfig = param(doc="Fluid material and initial blocks.", factory=FluidConfig)
     solid: list[SolidConfig] = param(doc="Solid objects (`[[solid]]` tables).", factory=list)
+    erosion: ErosionConfig = param(doc="The erosion law's wall shear stress.", factory=ErosionConfig)
     output: OutputConfig = param(doc="Output files.", factory=OutputConfig)
     render: RenderConfig = param(doc="Rendered images.", factory=RenderConfig)

@@ -160,13 +160,14 @@ def _grid_bytes_per_particle() -> int:
     return sum(a.capacity for a in arrays) // n
 
 
-def solver_bytes_per_particle(smoothing_ratio: float) -> int:
+def solver_bytes_per_particle(smoothing_ratio: float, solids: bool = False) -> int:
     """Device bytes the solver allocates per particle at ``smoothing_ratio`` = h / spacing,
     from its layout: every field of :data:`~warp_erosion.kernels.fields.FIELDS`, the frame
     reorder's copy of the persistent ones, the neighbour grid's per-particle arrays, and the
     packed scratch of :class:`~warp_erosion.kernels.model.Packed` with its neighbour lists
-    (``default_list_capacity`` int32 entries a particle). 532 B at h = 2 spacings, where the
-    bench measures 535 B with the grid's cells (docs/performance.md)."""
+    (``default_list_capacity`` int32 entries a particle; ``surface``, 16 B, only with ``solids``,
+    as the workspace allocates it). 532 B at h = 2 spacings, where the bench measures 535 B with
+    the grid's cells (docs/performance.md)."""
     from ..kernels.fields import FIELDS
     from ..kernels.model import Packed
     from ..passes.workspace import default_list_capacity
@@ -176,7 +177,9 @@ def solver_bytes_per_particle(smoothing_ratio: float) -> int:
     reorder = sum(size(f.dtype) for f in FIELDS if f.persistent)
     lists = default_list_capacity(smoothing_ratio)
     packed = sum(
-        size(v.type.dtype) * (lists if name == "neighbours" else 1) for name, v in Packed.vars.items()
+        size(v.type.dtype) * (lists if name == "neighbours" else 1)
+        for name, v in Packed.vars.items()
+        if solids or name != "surface"
     )
     return fields + reorder + packed + _grid_bytes_per_particle()
 
@@ -187,7 +190,8 @@ def solver_memory_bytes(count: float, config: SceneConfig) -> float:
     finer of the solver's defaults; the grid caps its cells per particle, :func:`grid_shape`)."""
     h = config.fluid.smoothing_length
     _, dims = grid_shape(config.domain.lower, config.domain.upper, 0.5 * h, int(min(count, 2**62)))
-    return count * solver_bytes_per_particle(config.fluid.smoothing_ratio) + 8.0 * math.prod(dims)
+    per = solver_bytes_per_particle(config.fluid.smoothing_ratio, bool(config.solid))
+    return count * per + 8.0 * math.prod(dims)
 
 
 def device_memory_bytes(device) -> int:
@@ -260,7 +264,7 @@ def check_scene_size(config: SceneConfig, meshes: dict[str, PlacedMesh], device=
     device = wp.get_device(device)
     need, have = solver_memory_bytes(total, config), device_memory_bytes(device)
     if have and need > have:
-        per = solver_bytes_per_particle(config.fluid.smoothing_ratio)
+        per = solver_bytes_per_particle(config.fluid.smoothing_ratio, bool(config.solid))
         raise SceneError(
             f"{key} = {spacing!r}: the scene's ~{total:.3g} particles ({parts}) need ~{need / 2**30:.3g} GiB "
             f"on {device} ({per} B each), more than its {have / 2**30:.3g} GiB; use a larger spacing, or "

@@ -36,6 +36,9 @@ class Features:
     periodic: tuple[bool, bool, bool] = (False, False, False)
     """``[domain].periodic`` as (x, y, z) flags: periodic images in every neighbour loop,
     positions wrapped in the position kernel, no wall on those axes (all compiled in)."""
+    log_law: bool = False
+    """``[erosion].shear_model = "log_law"`` with erosion on: the wall function compiled into the
+    erosion kernel."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
@@ -64,5 +67,6 @@ class Features:
             clamp_negative_pressure=fluid.clamp_negative_pressure,
             adaptive=cfg.simulation.time_step == "auto",
             periodic=tuple(a in cfg.domain.periodic for a in "xyz"),
+            log_law=cfg.erosion.shear_model == "log_law" and any(obj.erodible for obj in scene.solids),
             config=cfg,
         )

@@ -10,7 +10,7 @@ from .registry import PassSpec
 
 def _erode(name: str):
     def launch(ws) -> None:
-        kernel = k_erosion.erosion_kernel(ws.features.periodic)
+        kernel = k_erosion.erosion_kernel(ws.features.periodic, ws.features.log_law)
         ws.launch(name, kernel, [ws.model, ws.grid, ws.erosion_dt, ws.state.struct])
 
     return launch
@@ -32,6 +32,10 @@ def _erodible(sim) -> str:
     return ", ".join(o.name for o in sim.scene.solids if o.erodible)
 
 
+def _shear_model(sim) -> str:
+    return "log-law wall function" if sim.features.log_law else "laminar τ = μ du/dy"
+
+
 def _nothing_erodes(sim) -> str:
     return "no solids" if not sim.features.solids else "every [[solid]] has erosion_rate = 0"
 
@@ -40,13 +44,15 @@ def _erosion(f) -> bool:
     return f.erosion
 
 
-
 EROSION = PassSpec(
     "erosion",
     (("step", "erosion_due"),),
     "erode_solid_samples",
     _erosion,
-    lambda sim: f"excess shear stress on {_erodible(sim)}, applied every {sim.erosion_interval} steps",
+    lambda sim: (
+        f"excess shear stress ({_shear_model(sim)}) on {_erodible(sim)}, applied every "
+        f"{sim.erosion_interval} steps"
+    ),
     _erode("erosion"),
     why_not=_nothing_erodes,
 )

@@ -55,6 +55,7 @@ class Workspace:
         packed.points = wp.zeros(n, dtype=wp.vec4, device=device)
         packed.motion = wp.zeros(n, dtype=wp.vec4, device=device)
         packed.terms = wp.zeros(n, dtype=wp.vec2, device=device)
+        packed.surface = wp.zeros(n if features.solids else 0, dtype=wp.vec4, device=device)
         packed.neighbours = wp.zeros(self.list_capacity * n, dtype=wp.int32, device=device)
         packed.neighbour_count = wp.zeros(n, dtype=wp.int32, device=device)
         self.packed = packed
@@ -72,9 +73,7 @@ class Workspace:
         with ``host``, for asynchronous read-back)."""
         if name not in self.scratch:
             if host:
-                self.scratch[name] = wp.zeros(
-                    shape, dtype=dtype, device="cpu", pinned=self.device.is_cuda
-                )
+                self.scratch[name] = wp.zeros(shape, dtype=dtype, device="cpu", pinned=self.device.is_cuda)
             else:
                 self.scratch[name] = wp.zeros(shape, dtype=dtype, device=self.device)
         return self.scratch[name]
