@@ -9,7 +9,8 @@
   ``a = -Σ_b Ψ_b (2 p_i/ρ_i²) ∇W_spiky``, and friction as viscosity against a no-slip wall at
   the solid's surface: the sample, at depth d_b behind it, is given Morris et al. (1997)'s
   extrapolated velocity ``v_b = -(d_b/d_i) v_i`` (d_i the fluid particle's distance from the
-  sample's tangent plane), so ``v_i - v_b = β v_i`` with ``β = min(1 + d_b/d_i, β_max)``;
+  sample's tangent plane), so ``v_i - v_b = β v_i`` with ``β = min(1 + d_b/d_i, β_max)``
+  (β_max = 2 h/s);
 * surface tension (colour field): ``n_i = Σ_j m_j/ρ_j ∇W_poly6``,
   ``a_t = -σ ∇²c_i n_i / (|n_i| ρ_i)`` where ``|n_i| h`` exceeds the interior threshold.
 
@@ -59,24 +60,21 @@ def monaghan_pi(
     return -alpha * sound_speed * mu / (0.5 * (rho_i + rho_j))
 
 
-NO_SLIP_BETA_MAX = wp.constant(3.0)
-"""β_max of Morris et al. (1997)'s no-slip factor β = min(1 + d_b/d_i, β_max): it bounds the
-friction of a fluid particle that comes close to (or behind) a sample's tangent plane, where
-d_b/d_i diverges. Morris used 1.5; chosen here by the Poiseuille channel between volume-sampled
-slabs (docs/physics.md §9): the fluid-facing sample layer at d_b = s/2 and the first fluid layer at
-d_i = s/2 need β = 2, the second sample layer β = 4."""
-
-
 @wp.func
-def no_slip_factor(r: wp.vec3, normal: wp.vec3, depth: float) -> float:
+def no_slip_factor(r: wp.vec3, normal: wp.vec3, depth: float, beta_max: float) -> float:
     """Morris et al. 1997's β = min(1 + d_b/d_i, β_max) for a fluid particle at r from a solid
     sample of outward normal n and depth d_b below the surface: ``d_i = r·n - d_b``, its distance
     from the sample's tangent plane (β_max where d_i ≤ d_b/(β_max - 1), behind the plane included).
-    A sample on the surface (d_b = 0: a surface-sampled solid) gives 1, a wall at rest."""
+    A sample on the surface (d_b = 0: a surface-sampled solid) gives 1, a wall at rest.
+
+    β_max (``Model.no_slip_beta_max`` = 2 h/s, s the fluid spacing): a sample within h of a fluid
+    particle at d_i = s/2 (the first lattice layer) lies less than h - s/2 deep, so β < 2h/s
+    there; the cap only bounds the friction of particles nearer the wall than that (Morris used
+    1.5, which leaves the first layer slipping: docs/physics.md §9)."""
     d_i = wp.dot(r, normal) - depth
-    if d_i * (NO_SLIP_BETA_MAX - 1.0) > depth:
+    if d_i * (beta_max - 1.0) > depth:
         return 1.0 + depth / d_i
-    return NO_SLIP_BETA_MAX
+    return beta_max
 
 
 @wp.func
@@ -138,6 +136,7 @@ class ForceQuery:
     rest_density: float
     viscosity: float
     boundary_viscosity: float
+    no_slip_beta_max: float
     artificial_viscosity: float
     sound_speed: float
 
@@ -188,7 +187,7 @@ def force_terms(with_viscosity: bool, with_solids: bool, with_walls: bool, with_
             r,
             q.h,
             b.psi,
-            no_slip_factor(r, reflect_velocity(b.normal, m), b.depth),
+            no_slip_factor(r, reflect_velocity(b.normal, m), b.depth, q.no_slip_beta_max),
             q.p_term,
             q.v,
             q.rho,
@@ -302,6 +301,7 @@ def fluid_forces_kernel(
         q.rest_density = model.rest_density
         q.viscosity = model.viscosity
         q.boundary_viscosity = model.boundary_viscosity
+        q.no_slip_beta_max = model.no_slip_beta_max
         q.artificial_viscosity = model.artificial_viscosity
         q.sound_speed = model.sound_speed
         q.wall_mask = int(0)

@@ -22,6 +22,8 @@ class Model:
     """μ [Pa·s] (fluid–fluid)."""
     boundary_viscosity: float
     """μ against solid samples [Pa·s] (friction)."""
+    no_slip_beta_max: float
+    """Cap of Morris's no-slip factor β = 1 + d_b/d_i at solid samples: 2 h / fluid spacing."""
     artificial_viscosity: float
     """Monaghan α."""
     sound_speed: float

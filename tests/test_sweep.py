@@ -41,7 +41,7 @@ mesh = "box"
 scale = [0.1, 0.1, 0.1]
 translation = [0.3, 0.05, 0.2]
 spacing = 0.04
-erosion_rate = 50.0
+erosion_rate = 2.5
 critical_stress = 0.0
 [output]
 usd = ""
@@ -53,7 +53,7 @@ GRID = """
 scene = "tiny.toml"
 name = "grid"
 [grid]
-"solid.0.erosion_rate" = [10.0, 50.0, 200.0]
+"solid.0.erosion_rate" = [0.5, 2.5, 10.0]
 "fluid.sound_speed" = [20.0, 30.0]
 """
 
@@ -74,7 +74,7 @@ def _write(folder, name: str, text: str):
 
 
 def _alone(**overrides) -> tuple[str, np.ndarray]:
-    """The tiny scene with ``overrides`` ({"solid.0.erosion_rate": 10.0}) run alone in this
+    """The tiny scene with ``overrides`` ({"solid.0.erosion_rate": 0.5}) run alone in this
     process: the digest of its final state (RunResult.digest's recipe) and its final positions."""
     data = copy.deepcopy(tomllib.loads(SCENE))
     for dotted, value in overrides.items():
@@ -106,13 +106,13 @@ def test_a_six_run_sweep_on_two_workers_gives_each_scene_run_alone(local_ray, tm
         (r.overrides["solid.0.erosion_rate"], r.overrides["fluid.sound_speed"]): r.eroded_percent
         for r in rows
     }
-    assert 0 < eroded[(10.0, 20.0)] < eroded[(50.0, 20.0)] < eroded[(200.0, 20.0)] < 100
+    assert 0 < eroded[(0.5, 20.0)] < eroded[(2.5, 20.0)] < eroded[(10.0, 20.0)] < 100
     assert all(0 < r.compression <= r.density_error < 1 for r in rows)
     # A stiffer fluid compresses less, about as Mach² (c 20 → 30 m/s: × 0.44).
     squeeze = {
         (r.overrides["solid.0.erosion_rate"], r.overrides["fluid.sound_speed"]): r.compression for r in rows
     }
-    assert all(0.3 < squeeze[(k, 30.0)] / squeeze[(k, 20.0)] < 0.6 for k in (10.0, 50.0, 200.0))
+    assert all(0.3 < squeeze[(k, 30.0)] / squeeze[(k, 20.0)] < 0.6 for k in (0.5, 2.5, 10.0))
     table = (spec.directory / "results.csv").read_text().splitlines()
     assert table[0].split(",")[:4] == ["run", "solid.0.erosion_rate", "fluid.sound_speed", "status"]
     assert len(table) == 7 and all(",done," in line for line in table[1:])
@@ -127,11 +127,11 @@ def test_a_run_that_blows_up_is_reported_and_the_others_complete(local_ray, tmp_
 [sweep]
 scene = "tiny.toml"
 [[runs]]
-"solid.0.erosion_rate" = 10.0
+"solid.0.erosion_rate" = 0.5
 [[runs]]
 "simulation.time_step" = 0.02   # 12 x the acoustic bound: strict is off, so it warns and runs
 [[runs]]
-"solid.0.erosion_rate" = 200.0
+"solid.0.erosion_rate" = 10.0
 """
     assert (
         main([str(_write(tmp_path, "blow.toml", text)), "--quiet", "--output", str(tmp_path / "out")]) == 3
@@ -147,7 +147,7 @@ scene = "tiny.toml"
 
 def test_a_worker_killed_mid_run_is_retried_and_continues_bit_for_bit(local_ray, tmp_path, monkeypatch):
     spec = sweep.load_sweep(
-        _write(tmp_path, "grid.toml", GRID.replace("[10.0, 50.0, 200.0]", "[10.0]")), output=tmp_path / "out"
+        _write(tmp_path, "grid.toml", GRID.replace("[0.5, 2.5, 10.0]", "[0.5]")), output=tmp_path / "out"
     )
     victim = spec.runs[1].id
     monkeypatch.setenv(sweep.FAULT_ENV, victim)
@@ -155,30 +155,30 @@ def test_a_worker_killed_mid_run_is_retried_and_continues_bit_for_bit(local_ray,
     assert [r.status for r in rows] == [sweep.DONE, sweep.DONE]
     killed = rows[1]
     assert killed.resumed_from == 1  # the retry continued from the checkpoint of the first frame
-    assert killed.digest == _alone(**{"solid.0.erosion_rate": 10.0, "fluid.sound_speed": 30.0})[0]
+    assert killed.digest == _alone(**{"solid.0.erosion_rate": 0.5, "fluid.sound_speed": 30.0})[0]
     assert rows[0].resumed_from == 0
     assert (spec.directory / f".killed-{victim}").exists()  # the first attempt did die
 
 
 def test_a_worker_killed_with_no_retries_left_is_an_error_row(local_ray, tmp_path, monkeypatch):
     spec = sweep.load_sweep(
-        _write(tmp_path, "grid.toml", GRID.replace("[10.0, 50.0, 200.0]", "[10.0]")), output=tmp_path / "out"
+        _write(tmp_path, "grid.toml", GRID.replace("[0.5, 2.5, 10.0]", "[0.5]")), output=tmp_path / "out"
     )
     monkeypatch.setenv(sweep.FAULT_ENV, spec.runs[0].id)
     rows = sweep.run_sweep(spec, progress=False, max_retries=0)
     assert [r.status for r in rows] == [sweep.ERROR, sweep.DONE]
     assert "its worker failed 1 times (retries: 0)" in rows[0].message
-    assert rows[0].overrides == {"solid.0.erosion_rate": 10.0, "fluid.sound_speed": 20.0}
+    assert rows[0].overrides == {"solid.0.erosion_rate": 0.5, "fluid.sound_speed": 20.0}
 
 
 def test_every_bad_run_is_refused_in_one_line_before_any_run_starts(tmp_path, capsys):
-    text = GRID.replace("[10.0, 50.0, 200.0]", "[10.0, -1.0]").replace("[20.0, 30.0]", "[20.0, 0.0]")
+    text = GRID.replace("[0.5, 2.5, 10.0]", "[0.5, -1.0]").replace("[20.0, 30.0]", "[20.0, 0.0]")
     code = main([str(_write(tmp_path, "bad.toml", text)), "--in-process", "--output", str(tmp_path / "out")])
     assert code == 2
     lines = capsys.readouterr().err.splitlines()
     # runs 001 (sound speed 0), 002 (rate -1) and 003 (both) of the 2 x 2 grid, nothing else
     assert [line.split(": run ")[1].split(":")[0] for line in lines] == [
-        "001_erosion_rate=10_sound_speed=0",
+        "001_erosion_rate=0.5_sound_speed=0",
         "002_erosion_rate=-1_sound_speed=20",
         "003_erosion_rate=-1_sound_speed=0",
     ]
@@ -198,7 +198,7 @@ def test_every_bad_run_is_refused_in_one_line_before_any_run_starts(tmp_path, ca
 
 def test_resume_keeps_runs_that_ended_and_runs_the_others(local_ray, tmp_path, capsys):
     spec = sweep.load_sweep(
-        _write(tmp_path, "grid.toml", GRID.replace("[10.0, 50.0, 200.0]", "[10.0, 50.0]")),
+        _write(tmp_path, "grid.toml", GRID.replace("[0.5, 2.5, 10.0]", "[0.5, 2.5]")),
         output=tmp_path / "out",
     )
     first = sweep.run_sweep(spec, progress=False)

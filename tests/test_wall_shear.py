@@ -12,7 +12,6 @@ import warp as wp
 from sph_harness import Particles, model_struct
 
 from warp_erosion.kernels import erosion as k_erosion
-from warp_erosion.kernels import forces as k_forces
 from warp_erosion.kernels.fields import FIELDS, State
 
 H = 0.1
@@ -40,7 +39,6 @@ def _wall_cloud(seed: int, n_fluid=160, n_solid=120):
 
 
 def test_no_slip_friction_matches_reference(device):
-    assert float(k_forces.NO_SLIP_BETA_MAX) == BETA_MAX
     fluid, solid, normals, depth, velocity = _wall_cloud(1)
     nf, ns = len(fluid), len(solid)
     x = np.concatenate([fluid, solid])
@@ -56,7 +54,7 @@ def test_no_slip_friction_matches_reference(device):
     psi = p.boundary_volume_mass(rest_density=1.0)
     rho = rng.uniform(0.9, 1.1, nf + ns)
     p.set_density_pressure(rho, np.zeros(nf + ns))  # no pressure: friction alone
-    a = p.accelerations(rest_density=1.0, solids=True, boundary_viscosity=0.7)
+    a = p.accelerations(rest_density=1.0, solids=True, boundary_viscosity=0.7, no_slip_beta_max=BETA_MAX)
     a_ref = ref.boundary_friction_acceleration(
         fluid, velocity, rho[:nf], solid, psi[nf:], normals, depth, 0.7, 1.0, H, BETA_MAX
     )

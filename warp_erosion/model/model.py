@@ -28,6 +28,7 @@ def build_model(scene, sound_speed: float, device) -> Model:
     m.eos_a, m.eos_b = eos_coefficients(fluid)
     m.viscosity = fluid.viscosity
     m.boundary_viscosity = fluid.viscosity
+    m.no_slip_beta_max = 2.0 * fluid.smoothing_ratio  # 2 h/s: docs/physics.md §9
     m.artificial_viscosity = fluid.artificial_viscosity
     m.sound_speed = sound_speed
     m.gravity = wp.vec3(*cfg.simulation.gravity)

@@ -321,6 +321,19 @@ def analytic_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
             f"| {_cell(r['error'], '.4f')} | {_cell(r['transient_error'], '.4f')} | {_cell(r['u_max_ratio'], '.3f')} "
             f"| {r['tau']:.3g} | {r['tau_exact']:.3g} | {r['tau_ratio']:.3f} |"
         )
+    po_ok = [r for r in results["poiseuille"] if r["status"] == "ok"]
+    if po_ok:
+        ratios = [r["tau_ratio"] for r in po_ok]
+        out += [
+            "",
+            f"The wall shear stress as the erosion law reads it (μ du/dy at the wall, docs/physics.md §10) "
+            f"is {min(ratios):.3f}–{max(ratios):.3f} × ρ g H/2 over these runs; the solid walls are no-slip "
+            "at the solids' surface (Morris et al. 1997, physics.md §9). The profile's error is not at the "
+            "wall: u/u_exact is about u_max/exact in every layer, the centre included, which is the Müller "
+            "viscosity Laplacian's quadrature on the sheared particle arrangement at h = 2 spacings "
+            "(physics.md §15: its second moment falls to ~0.95 as the lattice shears); it does not fall "
+            "with the spacing at a fixed h/spacing.",
+        ]
     out += ["", "### Convergence", ""]
     for solver in sorted({r["solver"] for rows in results.values() for r in rows}):
         tg = [r for r in results["taylor_green"] if r["solver"] == solver]
