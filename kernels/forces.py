@@ -6,7 +6,11 @@
 * gravity: ``a_g = g`` (the paper's ``f_g = ρ_i g`` divided by ρ_i);
 * walls: ghost particles, the mirror images of the fluid near each wall (boundary.py);
 * solids (Akinci et al. 2012): pressure mirrored onto the boundary sample,
-  ``a = -Σ_b Ψ_b (2 p_i/ρ_i²) ∇W_spiky``, and friction as viscosity against a solid at rest;
+  ``a = -Σ_b Ψ_b (2 p_i/ρ_i²) ∇W_spiky``, and friction as viscosity against a no-slip wall at
+  the solid's surface: the sample, at depth d_b behind it, is given Morris et al. (1997)'s
+  extrapolated velocity ``v_b = -(d_b/d_i) v_i`` (d_i the fluid particle's distance from the
+  sample's tangent plane), so ``v_i - v_b = β v_i`` with ``β = min(1 + d_b/d_i, β_max)``
+  (β_max = 2 h/s);
 * surface tension (colour field): ``n_i = Σ_j m_j/ρ_j ∇W_poly6``,
   ``a_t = -σ ∇²c_i n_i / (|n_i| ρ_i)`` where ``|n_i| h`` exceeds the interior threshold
   (``[fluid].surface_tension_model = "muller2003"``; Akinci 2013 is in surface_tension.py);
@@ -24,10 +28,17 @@ import functools
 
 import warp as wp
 
-from .boundary import near_wall_mask, near_wall_planes, reflect_velocity, wall_image_loop, wall_mode
+from .boundary import (
+    near_wall_mask,
+    near_wall_planes,
+    reflect_velocity,
+    wall_image_loop,
+    wall_mode,
+    walled_axes,
+)
 from .fields import State
 from .model import Model, Packed
-from .neighbours import HOT_KERNEL_OPTIONS, CellGrid, grid_loop, listed_loop
+from .neighbours import HOT_KERNEL_OPTIONS, NOT_PERIODIC, CellGrid, grid_loop, listed_loop
 from .phase import FLUID, SOLID
 from .smoothing import grad_w_poly6, grad_w_spiky, lap_w_poly6, lap_w_viscosity
 
@@ -55,10 +66,28 @@ def monaghan_pi(
 
 
 @wp.func
+def no_slip_factor(r: wp.vec3, normal: wp.vec3, depth: float, beta_max: float) -> float:
+    """Morris et al. 1997's β = min(1 + d_b/d_i, β_max) for a fluid particle at r from a solid
+    sample of outward normal n and depth d_b below the surface: ``d_i = r·n - d_b``, its distance
+    from the sample's tangent plane (β_max where d_i ≤ d_b/(β_max - 1), behind the plane included).
+    A sample on the surface (d_b = 0: a surface-sampled solid) gives 1, a wall at rest.
+
+    β_max (``Model.no_slip_beta_max`` = 2 h/s, s the fluid spacing): a sample within h of a fluid
+    particle at d_i = s/2 (the first lattice layer) lies less than h - s/2 deep, so β < 2h/s
+    there; the cap only bounds the friction of particles nearer the wall than that (Morris used
+    1.5, which leaves the first layer slipping: docs/physics.md §9)."""
+    d_i = wp.dot(r, normal) - depth
+    if d_i * (beta_max - 1.0) > depth:
+        return 1.0 + depth / d_i
+    return beta_max
+
+
+@wp.func
 def solid_acceleration(
     r: wp.vec3,
     h: float,
     psi: float,
+    no_slip: float,
     p_term_i: float,
     v_i: wp.vec3,
     rho_i: float,
@@ -71,7 +100,9 @@ def solid_acceleration(
     """Acceleration of a fluid particle from one solid sample (or its wall image) at -r.
 
     Akinci 2012 with the pressure mirrored (p_b = p_i, ρ_b = ρ_i), friction as viscosity
-    against a solid at rest, and the artificial viscosity a fluid neighbour at rest would give.
+    against the sample moving at Morris's extrapolated ``v_b = (1 - β) v_i`` (``no_slip`` = β,
+    :func:`no_slip_factor`), and the artificial viscosity a fluid neighbour at rest would give:
+    ``a = -Ψ_b (2 p_i/ρ_i² + Π) ∇W_spiky - μ_b Ψ_b β/(ρ_i ρ0) ∇²W_visc v_i``.
     """
     r2 = wp.dot(r, r)
     if not (r2 < h * h):
@@ -80,7 +111,19 @@ def solid_acceleration(
     if with_alpha:
         coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
     lap = lap_w_viscosity(wp.sqrt(r2), h)
-    return -coef * grad_w_spiky(r, h) - (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
+    friction = boundary_viscosity * psi * no_slip / (rho_i * rest_density) * lap
+    return -coef * grad_w_spiky(r, h) - friction * v_i
+
+
+@wp.struct
+class SolidNeighbour:
+    """A solid sample's part of the solid term: Ψ_b, outward normal, depth below the surface."""
+
+    psi: float
+    normal: wp.vec3
+    depth: float
+    v: wp.vec3
+    """The sample's velocity (moving solids; left 0 otherwise)."""
 
 
 @wp.func
@@ -88,6 +131,7 @@ def solid_acceleration_corrected(
     r: wp.vec3,
     h: float,
     psi: float,
+    no_slip: float,
     p_term_i: float,
     v_i: wp.vec3,
     rho_i: float,
@@ -106,10 +150,8 @@ def solid_acceleration_corrected(
     if with_alpha:
         coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
     lap = lap_w_viscosity(wp.sqrt(r2), h)
-    return (
-        -coef * (correction * grad_w_spiky(r, h))
-        - (boundary_viscosity * psi / (rho_i * rest_density) * lap) * v_i
-    )
+    friction = boundary_viscosity * psi * no_slip / (rho_i * rest_density) * lap
+    return -coef * (correction * grad_w_spiky(r, h)) - friction * v_i
 
 
 @wp.func
@@ -159,6 +201,7 @@ class ForceQuery:
     rest_density: float
     viscosity: float
     boundary_viscosity: float
+    no_slip_beta_max: float
     artificial_viscosity: float
     sound_speed: float
     correction: wp.mat33
@@ -224,14 +267,20 @@ def force_terms(
         return out
 
     @wp.func
-    def solid_term(psi: float, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
+    def solid_term(b: SolidNeighbour, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
+        r = q.x - image
+        beta = no_slip_factor(r, reflect_velocity(b.normal, m), b.depth, q.no_slip_beta_max)
+        v_i = q.v
+        if wp.static(with_moving):
+            v_i = q.v - b.v  # friction and artificial viscosity against the moving sample
         if wp.static(with_correction):
             return a + solid_acceleration_corrected(
-                q.x - image,
+                r,
                 q.h,
-                psi,
+                b.psi,
+                beta,
                 q.p_term,
-                q.v,
+                v_i,
                 q.rho,
                 q.rest_density,
                 q.boundary_viscosity,
@@ -241,28 +290,12 @@ def force_terms(
                 q.correction,
             )
         return a + solid_acceleration(
-            q.x - image,
+            r,
             q.h,
-            psi,
+            b.psi,
+            beta,
             q.p_term,
-            q.v,
-            q.rho,
-            q.rest_density,
-            q.boundary_viscosity,
-            q.artificial_viscosity,
-            q.sound_speed,
-            wp.static(with_artificial_viscosity),
-        )
-
-    @wp.func
-    def moving_solid_term(psi_v: wp.vec4, q: ForceQuery, image: wp.vec3, m: int, a: wp.vec3) -> wp.vec3:
-        v_rel = q.v - wp.vec3(psi_v[1], psi_v[2], psi_v[3])
-        return a + solid_acceleration(
-            q.x - image,
-            q.h,
-            psi_v[0],
-            q.p_term,
-            v_rel,
+            v_i,
             q.rho,
             q.rest_density,
             q.boundary_viscosity,
@@ -310,15 +343,16 @@ def force_terms(
                 )
         if wp.static(with_solids):
             if phase_j == SOLID:  # the sample (m = 0) and its wall images
+                s4 = packed.surface[j]
+                b = SolidNeighbour()
+                b.psi = m_j
+                b.normal = wp.vec3(s4[0], s4[1], s4[2])
+                b.depth = s4[3]
                 if wp.static(with_moving):
-                    psi_v = wp.vec4(m_j, mj4[0], mj4[1], mj4[2])
-                    out = wp.static(wall_image_loop(moving_solid_term))(
-                        x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, psi_v, q, out
-                    )
-                else:
-                    out = wp.static(wall_image_loop(solid_term))(
-                        x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, m_j, q, out
-                    )
+                    b.v = wp.vec3(mj4[0], mj4[1], mj4[2])
+                out = wp.static(wall_image_loop(solid_term))(
+                    x_j, q.wall_mask, q.planes, 0, q.wall_loop_end, b, q, out
+                )
         return out
 
     return term
@@ -333,6 +367,7 @@ def fluid_forces_kernel(
     with_correction: bool = False,
     no_slip: str = "none",
     with_moving: bool = False,
+    periodic: tuple[bool, bool, bool] = NOT_PERIODIC,
     split_walls: bool = False,
 ):
     """Kernel writing pressure + viscosity + gravity (+ solids, + wall ghosts, + Monaghan
@@ -344,16 +379,20 @@ def fluid_forces_kernel(
 
     With ``integrate_dt`` > 0 the kernel also ends the Velocity Verlet step (no pass needs the
     new accelerations before): v += (a + a') dt/2 with ``accelerations_out`` holding a.
+    ``periodic`` (x, y, z flags) sums the periodic images and drops the walls of those axes.
     ``split_walls``: as :func:`~.density.density_pressure_kernel`'s (for the CPU)."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
     with_no_slip = with_walls and with_viscosity and no_slip != "none"
     terms = (with_viscosity, with_solids, with_walls, with_artificial_viscosity, with_correction, with_no_slip)
-    loop = listed_loop(force_terms(*terms, with_moving))
+    loop = listed_loop(force_terms(*terms, with_moving), periodic)
     interior_loop = listed_loop(
-        force_terms(with_viscosity, with_solids, False, with_artificial_viscosity, with_correction, False, with_moving)
+        force_terms(with_viscosity, with_solids, False, with_artificial_viscosity, with_correction, False, with_moving),
+        periodic,
     )
     split = with_walls and split_walls
+    is_periodic = any(periodic)
+    walled = walled_axes(periodic)
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def compute_fluid_forces(
@@ -384,6 +423,7 @@ def fluid_forces_kernel(
         q.rest_density = model.rest_density
         q.viscosity = model.viscosity
         q.boundary_viscosity = model.boundary_viscosity
+        q.no_slip_beta_max = model.no_slip_beta_max
         q.artificial_viscosity = model.artificial_viscosity
         q.sound_speed = model.sound_speed
         q.wall_mask = int(0)
@@ -391,6 +431,8 @@ def fluid_forces_kernel(
         if wp.static(with_walls):
             q.wall_mask = near_wall_mask(q.x, model.lower, model.upper, q.h, floor_only)
             q.planes = near_wall_planes(q.x, model.lower, model.upper, floor_only)
+            if wp.static(is_periodic):
+                q.wall_mask = q.wall_mask & wp.static(walled)
         # Particles away from every wall (most of them) skip the image loop altogether.
         q.wall_loop_end = int(1)
         if q.wall_mask != 0:

@@ -12,10 +12,10 @@ import functools
 
 import warp as wp
 
-from .boundary import wall_mode
+from .boundary import wall_mode, walled_axes
 from .fields import State
 from .model import Model
-from .neighbours import CellGrid, assign_cell, grid_loop, park_cell
+from .neighbours import NOT_PERIODIC, CellGrid, assign_cell, grid_loop, park_cell, wrap_periodic
 from .phase import FLUID, INACTIVE
 from .smoothing import w_poly6
 
@@ -31,10 +31,11 @@ class Moved:
 
 
 @functools.cache
-def wall_projection(floor_only: bool):
+def wall_projection(floor_only: bool, walled: int = 0b111):
     """``project(x, v, lower, upper, restitution) -> Moved``: the paper's wall projection, a
     fluid particle that left the box put back on the wall, its normal velocity reflected with
-    the restitution coefficient (the floor y = lower.y only, with ``floor_only``)."""
+    the restitution coefficient (the floor y = lower.y only, with ``floor_only``; only the
+    axes of the bit mask ``walled``, :func:`~.boundary.walled_axes` of a periodic box)."""
 
     @wp.func
     def project(
@@ -45,6 +46,9 @@ def wall_projection(floor_only: bool):
         for a in range(3):
             if wp.static(floor_only):
                 if a != 1:
+                    continue
+            if wp.static(walled != 0b111):
+                if (wp.static(walled) >> a) & 1 == 0:
                     continue
             if x[a] < domain_lower[a]:
                 x[a] = domain_lower[a]
@@ -64,7 +68,12 @@ def wall_projection(floor_only: bool):
 
 
 @functools.cache
-def integrate_positions_kernel(with_xsph: bool, walls: str = "none", parking: bool = False):
+def integrate_positions_kernel(
+    with_xsph: bool,
+    walls: str = "none",
+    periodic: tuple[bool, bool, bool] = NOT_PERIODIC,
+    parking: bool = False,
+):
     """Step 1 of Velocity Verlet, and what follows it on the way, in one pass.
 
     With ``with_xsph`` the XSPH correction is added to v. ``walls`` ("box", "floor", "none")
@@ -74,8 +83,12 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none", parking: bo
     backstop). Last, every particle's cell of the neighbour grid is assigned for the sort
     (``NeighbourGrid.begin`` zeroes the counts before, ``NeighbourGrid.sort`` follows); with
     ``parking`` an inactive slot goes to the grid's parking cell instead (emitters, sinks).
+    ``periodic`` (x, y, z flags) compiles in the wrap of the positions into the box along those
+    axes (by whole periods ``grid.period``), and no wall projection there.
     """
     with_walls, floor_only = wall_mode(walls)
+    is_periodic = any(periodic)
+    walled = walled_axes(periodic)
 
     @wp.kernel(module="unique")
     def integrate_positions(
@@ -101,9 +114,13 @@ def integrate_positions_kernel(with_xsph: bool, walls: str = "none", parking: bo
                 v_move = v + state.xsph_velocity[i]
             x = x + v_move * dt + state.accelerations[i] * (0.5 * dt * dt)
             if wp.static(with_walls):
-                moved = wp.static(wall_projection(floor_only))(x, v, domain_lower, domain_upper, restitution)
+                moved = wp.static(wall_projection(floor_only, walled))(
+                    x, v, domain_lower, domain_upper, restitution
+                )
                 x = moved.x
                 state.velocities[i] = moved.v
+            if wp.static(is_periodic):
+                x = wrap_periodic(x, domain_lower, grid.period)
             state.positions[i] = x
         if wp.static(parking):
             if state.phase[i] == INACTIVE:
@@ -145,17 +162,28 @@ def xsph_term(state: State, q: XsphQuery, j: int, dv: wp.vec3) -> wp.vec3:
     return dv
 
 
-@wp.kernel
-def compute_xsph_velocity(model: Model, grid: CellGrid, state: State):
-    """XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""
-    i = grid.order[wp.tid()]
-    if state.phase[i] != FLUID:
-        return
-    q = XsphQuery()
-    q.x = state.positions[i]
-    q.v = state.velocities[i]
-    q.rho = state.density[i]
-    q.i = i
-    q.h = model.smoothing_length
-    dv = wp.static(grid_loop(xsph_term))(grid, q.x, q.h, state, q, wp.vec3(0.0))
-    state.xsph_velocity[i] = model.xsph * dv
+@functools.cache
+def xsph_kernel(periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+    """:data:`compute_xsph_velocity`, summing the periodic images along the flagged axes."""
+    loop = grid_loop(xsph_term, periodic=periodic)
+
+    @wp.kernel(module="unique")
+    def compute_xsph_velocity(model: Model, grid: CellGrid, state: State):
+        """XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""
+        i = grid.order[wp.tid()]
+        if state.phase[i] != FLUID:
+            return
+        q = XsphQuery()
+        q.x = state.positions[i]
+        q.v = state.velocities[i]
+        q.rho = state.density[i]
+        q.i = i
+        q.h = model.smoothing_length
+        dv = wp.static(loop)(grid, q.x, q.h, state, q, wp.vec3(0.0))
+        state.xsph_velocity[i] = model.xsph * dv
+
+    return compute_xsph_velocity
+
+
+compute_xsph_velocity = xsph_kernel()
+"""XSPH correction ``ε Σ_j m_j/ρ̄_ij (v_j - v_i) W_ij``, ρ̄_ij = (ρ_i + ρ_j)/2."""

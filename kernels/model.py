@@ -22,6 +22,8 @@ class Model:
     """μ [Pa·s] (fluid–fluid)."""
     boundary_viscosity: float
     """μ against solid samples [Pa·s] (friction)."""
+    no_slip_beta_max: float
+    """Cap of Morris's no-slip factor β = 1 + d_b/d_i at solid samples: 2 h / fluid spacing."""
     artificial_viscosity: float
     """Monaghan α."""
     sound_speed: float
@@ -63,6 +65,9 @@ class Packed:
     """Predicted velocity v + a dt, and the phase."""
     terms: wp.array(dtype=wp.vec2)
     """(p/ρ², ρ) of each fluid particle."""
+    surface: wp.array(dtype=wp.vec4)
+    """Solid samples: outward unit normal and depth d_b below the mesh surface [m], for the
+    no-slip wall of the viscous term (Morris et al. 1997); empty in a scene without solids."""
     neighbours: wp.array(dtype=wp.int32)
     """Entry m of slot k at m × slots + k; capacity = len / slots."""
     neighbour_count: wp.array(dtype=wp.int32)

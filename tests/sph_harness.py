@@ -45,6 +45,9 @@ class Particles:
         box=None,
         cell_ratio=0.5,
         list_capacity=64,
+        periodic=k_neighbours.NOT_PERIODIC,
+        normals=None,
+        depth=None,
     ):
         n = len(positions)
         self.n, self.h, self.device = n, h, device
@@ -56,8 +59,14 @@ class Particles:
         v = np.zeros((n, 3)) if velocities is None else np.asarray(velocities)
         self.v = wp.array(v.astype(np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
         self.boundary_mass = wp.zeros(n, dtype=float, device=device)
+        # Solid samples' outward normals and depths (the no-slip viscous term, erosion's τ).
+        nrm = np.zeros((n, 3)) if normals is None else np.asarray(normals)
+        self.normals = wp.array(nrm.astype(np.float32).reshape(n, 3), dtype=wp.vec3, device=device)
+        self.depth = wp.array(np.zeros(n) if depth is None else np.asarray(depth), dtype=float, device=device)
+        self.surface = wp.zeros(n, dtype=wp.vec4, device=device)
         lower, upper = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)) if box is None else box
-        self.neighbours = NeighbourGrid(lower, upper, cell_ratio * h, n, device)
+        self.periodic = tuple(periodic)
+        self.neighbours = NeighbourGrid(lower, upper, cell_ratio * h, n, device, periodic=self.periodic)
         self.neighbours.build(self.x)
         self.grid = self.neighbours.grid
         # Neighbour lists from the density kernel to the force kernel (slot order).
@@ -69,14 +78,15 @@ class Particles:
 
     def neighbour_counts(self) -> np.ndarray:
         out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        wp.launch(k_neighbours.count_neighbours, self.n, [self.grid, self.h, self.x, out], device=self.device)
+        kernel = k_neighbours.count_neighbours_kernel(self.periodic)
+        wp.launch(kernel, self.n, [self.grid, self.h, self.x, out], device=self.device)
         return out.numpy()
 
     def neighbour_lists(self, capacity=256) -> list[np.ndarray]:
         rows = wp.full((self.n, capacity), -1, dtype=wp.int32, device=self.device)
         counts = wp.zeros(self.n, dtype=wp.int32, device=self.device)
         wp.launch(
-            k_neighbours.list_neighbours,
+            k_neighbours.list_neighbours_kernel(self.periodic),
             self.n,
             [self.grid, self.h, self.x, rows, counts],
             device=self.device,
@@ -87,7 +97,9 @@ class Particles:
 
     def boundary_volume_mass(self, rest_density: float) -> np.ndarray:
         model = model_struct(self.device, smoothing_length=self.h, rest_density=rest_density)
-        wp.launch(k_boundary.compute_boundary_mass, self.n, [model, self.grid, self.state()], device=self.device)
+        wp.launch(
+            k_boundary.compute_boundary_mass, self.n, [model, self.grid, self.state()], device=self.device
+        )
         return self.boundary_mass.numpy()
 
     def state(self, density=None) -> State:
@@ -98,13 +110,14 @@ class Particles:
             setattr(st, name, wp.zeros(n, dtype=dtype, device=d))
         st.positions, st.velocities, st.mass, st.phase = self.x, self.v, self.mass, self.phase
         st.boundary_mass = self.boundary_mass
+        st.normals, st.depth = self.normals, self.depth
         st.object_id = wp.zeros(n, dtype=wp.int32, device=d)
         st.density = density if density is not None else wp.zeros(n, dtype=float, device=d)
         return st
 
     def packed(self) -> Packed:
         pk = Packed()
-        pk.points, pk.motion, pk.terms = self.points, self.motion, self.terms
+        pk.points, pk.motion, pk.terms, pk.surface = self.points, self.motion, self.terms, self.surface
         pk.neighbours, pk.neighbour_count = self.lists, self.list_counts
         return pk
 
@@ -120,7 +133,7 @@ class Particles:
         walls="none",
         split_walls=False,
     ):
-        kernel = k_density.density_pressure_kernel(eos, clamp, walls, split_walls)
+        kernel = k_density.density_pressure_kernel(eos, clamp, walls, self.periodic, split_walls)
         if eos == "tait":
             a, b = rest_density * sound_speed**2 / 7.0, 0.0
         else:
@@ -172,6 +185,7 @@ class Particles:
         gravity=(0.0, 0.0, 0.0),
         rest_density=1000.0,
         boundary_viscosity=0.0,
+        no_slip_beta_max=1.0,
         solids=False,
         walls="none",
         surface_tension=0.0,
@@ -181,7 +195,7 @@ class Particles:
         split_walls=False,
     ) -> np.ndarray:
         kernel = k_forces.fluid_forces_kernel(
-            viscosity > 0.0, solids, walls, artificial_viscosity > 0.0, split_walls=split_walls
+            viscosity > 0.0, solids, walls, artificial_viscosity > 0.0, periodic=self.periodic, split_walls=split_walls
         )
         out = wp.zeros(self.n, dtype=wp.vec3, device=self.device)
         self._gather()
@@ -193,6 +207,7 @@ class Particles:
             artificial_viscosity=artificial_viscosity,
             sound_speed=sound_speed,
             boundary_viscosity=boundary_viscosity,
+            no_slip_beta_max=no_slip_beta_max,
             gravity=tuple(gravity),
             surface_tension=surface_tension,
             normal_threshold=threshold,

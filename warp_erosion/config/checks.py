@@ -49,6 +49,7 @@ __all__ = [
     "file_name_problem",
     "fits_float32",
     "format_value",
+    "periodic_axes",
 ]
 
 
@@ -179,6 +180,79 @@ def _check_scale(scale, path: str) -> None:
 
 def _validate_domain(domain: DomainConfig, path: str) -> None:
     _check_box(domain.lower, domain.upper, path)
+    seen = [a for k, a in enumerate(domain.periodic) if a in domain.periodic[:k]]
+    if seen:
+        raise SceneError(
+            f"{path}.periodic = {list(domain.periodic)}: names axis {format_value(seen[0])} twice; "
+            'expected each of "x", "y", "z" at most once'
+        )
+
+
+def periodic_axes(domain: DomainConfig) -> tuple[bool, bool, bool]:
+    """(x, y, z) flags of ``[domain].periodic``."""
+    return tuple(a in domain.periodic for a in "xyz")  # type: ignore[return-value]
+
+
+def _check_periodic(config: SceneConfig) -> None:
+    """A periodic axis needs a box of at least 2 h along it (the images of one particle then
+    never fall within h of each other, and a particle never meets its own image), has no wall
+    (so the floor of ``walls = "floor"`` cannot be periodic), and the colour-field surface
+    tension, whose pass searches no periodic images, is refused with it."""
+    domain = config.domain
+    if not domain.periodic:
+        return
+    h = config.fluid.smoothing_length
+    for axis in domain.periodic:
+        a = "xyz".index(axis)
+        length = domain.upper[a] - domain.lower[a]
+        if not length >= 2.0 * h:
+            raise SceneError(
+                f"[domain].periodic = {list(domain.periodic)}: the box is {length:g} m along "
+                f"{axis}, less than 2 h = {2.0 * h:g} m (h = [fluid].smoothing_ratio × spacing); "
+                f"enlarge the box along {axis} or refine the spacing"
+            )
+    if domain.walls == "floor" and "y" in domain.periodic:
+        raise SceneError(
+            f'[domain].walls = "floor": the floor lies on y, which [domain].periodic = '
+            f'{list(domain.periodic)} makes periodic; use walls = "none" or drop "y"'
+        )
+    if config.fluid.surface_tension > 0.0:
+        raise SceneError(
+            f"[fluid].surface_tension = {config.fluid.surface_tension:g}: not supported in a periodic "
+            f"box ([domain].periodic = {list(domain.periodic)}): the colour-field pass sees no periodic "
+            "images; set surface_tension = 0 or periodic = []"
+        )
+
+
+def _check_combinations(config: SceneConfig) -> None:
+    """Features that do not work together yet, refused by name rather than run wrong: in a
+    periodic box the passes that search no periodic images (the Bonet & Lok correction, DFSPH,
+    emitters and sinks, moving solids, surface meshes); DFSPH with emitters, sinks or moving
+    solids (its solves were written and tested for a fixed set of particles and static
+    samples)."""
+    domain, fluid = config.domain, config.fluid
+    moving = [s.label for s in config.solid if s.motion.type != "none"]
+    if domain.periodic:
+        clash = [
+            (fluid.gradient_correction != "none", f'[fluid].gradient_correction = "{fluid.gradient_correction}"'),
+            (fluid.solver == "dfsph", '[fluid].solver = "dfsph"'),
+            (bool(config.emitter), "[[emitter]]"),
+            (bool(config.sink), "[[sink]]"),
+            (bool(moving), f"[solid.motion] of {moving[0] if moving else ''}"),
+            (bool(config.output.surface_meshes), "[output].surface_meshes"),
+        ]
+        for on, what in clash:
+            if on:
+                raise SceneError(
+                    f"[domain].periodic = {list(domain.periodic)}: not supported with {what} (its "
+                    "passes search no periodic images); drop one of the two"
+                )
+    if fluid.solver == "dfsph" and (config.emitter or config.sink or moving):
+        what = "[[emitter]]" if config.emitter else "[[sink]]" if config.sink else "[solid.motion]"
+        raise SceneError(
+            f'[fluid].solver = "dfsph": not supported with {what} yet (DFSPH was written for a fixed '
+            'set of particles and static solids); use solver = "wcsph"'
+        )
 
 
 def _needs(table, path: str, what: str, keys: tuple[str, ...]) -> None:
@@ -436,8 +510,9 @@ def _check_sources(config: SceneConfig) -> None:
 def _check_derived_float32(config: SceneConfig) -> None:
     """Quantities the kernels form from several keys must fit float32 too, each blamed on the key
     that makes it large. Scales, not bounds: c²/h is the pressure acceleration's order of
-    magnitude, 2 μ v_max / h the largest wall shear stress (kernels/erosion.py: τ = μ |v_t| / (h/2)),
-    1/fps the longest step."""
+    magnitude, 2 μ v_max / h the laminar wall shear stress (kernels/erosion.py: τ = μ du/dy, the
+    near-wall fluid some h/2 from the wall) and, with the log law, ρ0 (v_max/11.06)² (in its log
+    region u⁺ = u/u* ≥ 11.06), 1/fps the longest step."""
     fluid, sim = config.fluid, config.simulation
     h, rho, c, k, vmax = (
         fluid.smoothing_length,
@@ -468,10 +543,13 @@ def _check_derived_float32(config: SceneConfig) -> None:
             ("[fluid].stiffness", k, "stiffness × ρ0, the ideal-gas pressure scale", k * rho),
             ("[fluid].stiffness", k, "stiffness/h, the pressure acceleration scale", k / h),
         ]
+    tau = 2.0 * mu * vmax / h
+    if config.erosion.shear_model == "log_law":
+        tau = max(tau, rho * (vmax / 11.06) ** 2)
     for j, s in enumerate(config.solid):
         terms += [
             (f"[solid][{j}].erosion_rate", s.erosion_rate, "erosion_rate × τ × dt at the largest "
-             "shear stress over a frame", s.erosion_rate * (2.0 * mu * vmax / h) * dt),
+             "shear stress over a frame", s.erosion_rate * tau * dt),
             (f"[solid][{j}].hardening", s.hardening, "critical_stress + hardening × depth across the "
              "domain", s.critical_stress + s.hardening * diagonal),
         ]
@@ -488,6 +566,8 @@ def _validate_scene(config: SceneConfig, path: str) -> None:
     if not config.fluid.block:
         raise SceneError("[fluid.block]: the scene has no fluid; add at least one [[fluid.block]]")
     _check_unique_names(config)
+    _check_periodic(config)
+    _check_combinations(config)
     _check_speeds(config)
     _check_sources(config)
     _check_derived_float32(config)

@@ -117,6 +117,14 @@ class DomainConfig:
         "Walls whose ghosts carry the reversed tangential velocity too (no slip: the viscosity "
         'acts as wall friction): "floor" (y = lower.y), "all" walls, or "none" (free slip).',
     )
+    periodic: list[Literal["x", "y", "z"]] = param(
+        doc='Axes along which the box repeats (e.g. ["x", "z"]): a particle leaving through one '
+        "face comes back through the opposite one, and the neighbour search sees the periodic "
+        "images (docs/physics.md §15). No wall stands on a periodic axis, whatever `walls` says; "
+        "the box must be at least 2 h long along it. Empty: a bounded box (nothing periodic is "
+        "compiled).",
+        factory=list,
+    )
 
 
 @dataclass
@@ -421,6 +429,19 @@ class SolidConfig:
 
 
 @dataclass
+class ErosionConfig:
+    """``[erosion]``: how the erosion law reads the wall shear stress (docs/physics.md §10)."""
+
+    shear_model: Literal["laminar", "log_law"] = param(
+        "laminar",
+        'Wall shear stress τ of the excess-shear law: "laminar", μ du/dy from the near-wall '
+        'velocity gradient; "log_law", ρ u*² with the friction velocity u* of the smooth-wall '
+        "log law u/u* = ln(y u*/ν)/κ + B (κ = 0.41, B = 5.2; the laminar τ below y⁺ = 11), so "
+        "that erosion_rate and critical_stress can take published values for real materials.",
+    )
+
+
+@dataclass
 class OutputConfig:
     """``[output]``: what the run writes."""
 
@@ -545,5 +566,6 @@ class SceneConfig:
     solid: list[SolidConfig] = param(doc="Solid objects (`[[solid]]` tables).", factory=list)
     emitter: list[EmitterConfig] = param(doc="Fluid sources (`[[emitter]]` tables).", factory=list)
     sink: list[SinkConfig] = param(doc="Fluid sinks (`[[sink]]` tables).", factory=list)
+    erosion: ErosionConfig = param(doc="The erosion law's wall shear stress.", factory=ErosionConfig)
     output: OutputConfig = param(doc="Output files.", factory=OutputConfig)
     render: RenderConfig = param(doc="Rendered images.", factory=RenderConfig)

@@ -26,6 +26,7 @@ import numpy as np
 import warp as wp
 
 from ..config import FluidBlock, FluidConfig, SceneConfig, SceneError, SolidConfig
+from ..config.checks import periodic_axes
 from ..kernels import neighbours as k_neighbours
 from ..kernels import solids as k_solids
 from ..mesh import MeshError, TriangleMesh
@@ -160,16 +161,19 @@ def _grid_bytes_per_particle() -> int:
     return sum(a.capacity for a in arrays) // n
 
 
-OPTIONAL_PACKED = ("correction",)  # allocated only when asked: option_bytes_per_particle
+OPTIONAL_PACKED = ("correction", "surface")  # allocated only when asked: option_bytes_per_particle
 
 
 def option_bytes_per_particle(config: SceneConfig) -> int:
     """Device bytes per particle of the options a scene switches on: the Bonet & Lok matrices
-    (a mat33, ``[fluid].gradient_correction``) and the Akinci 2013 normals (a vec3, σ > 0)."""
+    (a mat33, ``[fluid].gradient_correction``), the Akinci 2013 normals (a vec3, σ > 0) and
+    the solid samples' normal and depth for the no-slip friction (a vec4, with solids)."""
     fluid = config.fluid
     extra = 36 if fluid.gradient_correction != "none" else 0
     if fluid.surface_tension > 0.0 and fluid.surface_tension_model == "akinci2013":
         extra += 12
+    if config.solid:
+        extra += 16
     return extra
 
 
@@ -178,8 +182,9 @@ def solver_bytes_per_particle(smoothing_ratio: float) -> int:
     from its layout: every field of :data:`~warp_erosion.kernels.fields.FIELDS`, the frame
     reorder's copy of the persistent ones, the neighbour grid's per-particle arrays, and the
     packed scratch of :class:`~warp_erosion.kernels.model.Packed` with its neighbour lists
-    (``default_list_capacity`` int32 entries a particle). 532 B at h = 2 spacings, where the
-    bench measures 535 B with the grid's cells (docs/performance.md)."""
+    (``default_list_capacity`` int32 entries a particle; ``surface``, 16 B, only with ``solids``,
+    as the workspace allocates it). 532 B at h = 2 spacings, where the bench measures 535 B with
+    the grid's cells (docs/performance.md)."""
     from ..kernels.fields import FIELDS
     from ..kernels.model import Packed
     from ..passes.workspace import default_list_capacity
@@ -406,10 +411,11 @@ def _clear_of_walls(pts: np.ndarray, config: SceneConfig, where: str) -> np.ndar
         return pts
     gap = 0.5 * config.fluid.spacing * (1.0 - 1e-6)
     lower, upper = np.asarray(config.domain.lower), np.asarray(config.domain.upper)
+    walled = ~np.asarray(periodic_axes(config.domain))  # no wall on a periodic axis
     if walls == "floor":
         near = pts[:, 1] - lower[1] < gap
     else:
-        near = np.any((pts - lower < gap) | (upper - pts < gap), axis=1)
+        near = np.any(((pts - lower < gap) | (upper - pts < gap)) & walled, axis=1)
     if near.any():
         log.info("%s: dropped %d particles closer than half a spacing to a wall", where, int(near.sum()))
     return pts[~near]
@@ -443,7 +449,9 @@ def fluid_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], device=N
                 f"{fluid.spacing} m; make it larger or the spacing smaller"
             )
         outside = np.any((pts < lower) | (pts > upper), axis=1)
-        if config.domain.walls != "none" and outside.any():
+        if config.domain.walls == "none":  # only a periodic axis needs the particles in the box
+            outside = np.any(((pts < lower) | (pts > upper)) & periodic_axes(config.domain), axis=1)
+        if outside.any():
             bad = pts[np.argmax(outside)]
             raise SceneError(
                 f"{where}: {int(outside.sum())} of its {len(pts)} particles lie outside the domain "
@@ -457,10 +465,32 @@ def fluid_particles(config: SceneConfig, meshes: dict[str, PlacedMesh], device=N
     return ParticleSet.concatenate(parts)
 
 
+def _faces_off_seams(mesh: TriangleMesh, seams: list[tuple[int, float]]) -> np.ndarray:
+    """The faces of ``mesh`` less those lying in a periodic seam plane ((axis, coordinate) in
+    ``seams``): a solid that spans a periodic box ends there on a face that is no surface (the
+    solid goes on through the seam), so depths and normals must not be measured to it."""
+    faces = np.asarray(mesh.faces)
+    if not seams or len(faces) == 0:
+        return faces
+    v = np.asarray(mesh.vertices, np.float64)[faces]  # (F, 3, 3)
+    scale = max(float(mesh.bounding_box_diagonal), 1e-12)
+    on_seam = np.zeros(len(faces), bool)
+    for axis, c in seams:
+        on_seam |= np.all(np.abs(v[:, :, axis] - c) <= 1e-6 * scale, axis=1)
+    kept = faces[~on_seam]
+    return kept if len(kept) else faces
+
+
 def _solid_samples(
-    solid: SolidConfig, where: str, placed: PlacedMesh, fluid: FluidConfig, device
+    solid: SolidConfig,
+    where: str,
+    placed: PlacedMesh,
+    fluid: FluidConfig,
+    device,
+    seams: list[tuple[int, float]] = (),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Sample one placed solid: (points, normals, depth, sample volume)."""
+    """Sample one placed solid: (points, normals, depth, sample volume); depths and normals are
+    measured to its faces off the periodic ``seams`` (:func:`_faces_off_seams`)."""
     mesh = placed.mesh
     spacing = solid.spacing or fluid.spacing
     with np.errstate(all="ignore"):
@@ -485,9 +515,10 @@ def _solid_samples(
             f"{where}: sampling the {solid.sampling} of {placed.label} at spacing "
             f"{spacing} m gave no sample; use a smaller spacing or a larger scale"
         )
+    faces = _faces_off_seams(mesh, seams)
     wmesh = wp.Mesh(
         points=wp.array(mesh.vertices.astype(np.float32), dtype=wp.vec3, device=device),
-        indices=wp.array(mesh.faces.reshape(-1), dtype=wp.int32, device=device),
+        indices=wp.array(faces.reshape(-1), dtype=wp.int32, device=device),
     )
     pts = wp.array(np.asarray(points, np.float32), dtype=wp.vec3, device=device)
     depth = wp.zeros(len(points), dtype=float, device=device)
@@ -513,7 +544,14 @@ def solid_particles(
     for k, solid in enumerate(config.solid):
         where = f"[solid][{k}]"
         placed = meshes[where]
-        points, normals, depth, volume = _solid_samples(solid, where, placed, config.fluid, device)
+        seams = [
+            (a, c)
+            for a, on in enumerate(periodic_axes(config.domain))
+            if on
+            for c in (config.domain.lower[a], config.domain.upper[a])
+        ]
+        points, normals, depth, volume = _solid_samples(solid, where, placed, config.fluid, device, seams)
+        _check_clear_of_seams(points, config, where, placed)
         if config.domain.walls != "none":
             outside = np.any((points < lower) | (points > upper), axis=1)
             if outside.any():
@@ -540,6 +578,24 @@ def solid_particles(
             )
         )
     return ParticleSet.concatenate(parts), objects
+
+
+def _check_clear_of_seams(points: np.ndarray, config: SceneConfig, where: str, placed: PlacedMesh) -> None:
+    """Solid samples must lie inside the box along a periodic axis: a solid crossing the seam is
+    not supported (its samples beyond a face would need wrapping, and the sampled lattice would not
+    join up across the seam), so such a scene is refused rather than run with a gap in the solid."""
+    axes = np.asarray(periodic_axes(config.domain))
+    if not axes.any() or len(points) == 0:
+        return
+    lower, upper = np.asarray(config.domain.lower), np.asarray(config.domain.upper)
+    outside = np.any(((points < lower) | (points >= upper)) & axes, axis=1)
+    if outside.any():
+        axis = "xyz"[int(np.argmax(np.any((points < lower) | (points >= upper), axis=0) & axes))]
+        raise SceneError(
+            f"{where}: {int(outside.sum())} of its {len(points)} samples lie beyond the box along the "
+            f"periodic axis {axis} (the placed mesh spans {np.round(placed.mesh.bounds, 3).tolist()}); a "
+            "solid crossing the periodic seam is not supported: keep it inside [domain] along that axis"
+        )
 
 
 def _inside_mesh(points: np.ndarray, mesh: TriangleMesh, device, x: wp.array | None = None) -> np.ndarray:

@@ -49,6 +49,12 @@ class Features:
     """Some ``[[solid]]`` has a motion: the motion pass, solids' velocities in the force terms."""
     solver: str = "wcsph"
     """``[fluid].solver``: "wcsph" (the EOS passes) or "dfsph" (the divergence-free passes)."""
+    periodic: tuple[bool, bool, bool] = (False, False, False)
+    """``[domain].periodic`` as (x, y, z) flags: periodic images in every neighbour loop,
+    positions wrapped in the position kernel, no wall on those axes (all compiled in)."""
+    log_law: bool = False
+    """``[erosion].shear_model = "log_law"`` with erosion on: the wall function compiled into the
+    erosion kernel."""
     config: object = field(default=None, compare=False, repr=False)
     """The scene configuration, for a pass whose switch is one config value of its own."""
 
@@ -71,6 +77,10 @@ class Features:
     def dfsph(self) -> bool:
         """The divergence-free solver's passes run (passes/dfsph.py)."""
         return self.solver == "dfsph"
+
+    @property
+    def is_periodic(self) -> bool:
+        return any(self.periodic)
 
     @classmethod
     def of(cls, scene) -> Features:
@@ -102,5 +112,7 @@ class Features:
             sinks=bool(cfg.sink),
             moving=any(s.motion.type != "none" for s in cfg.solid),
             solver=fluid.solver,
+            periodic=tuple(a in cfg.domain.periodic for a in "xyz"),
+            log_law=cfg.erosion.shear_model == "log_law" and any(obj.erodible for obj in scene.solids),
             config=cfg,
         )

@@ -3,7 +3,7 @@
     setup        move_solids, neighbour_grid, boundary_volume, gather, density_pressure,
                  gradient_correction, fluid_forces, surface_normals, surface_tension, exposure
     frame start  reorder, neighbour_grid
-    step         sinks, emit, move_solids, xsph, integrate_positions (walls fused),
+    step         sinks, emit, move_solids, xsph, integrate_positions (walls, periodic fused),
                  neighbour_grid, gather, density_pressure, gradient_correction, fluid_forces,
                  surface_normals, surface_tension, integrate_velocities, erosion
     frame end    erosion_flush, detach, boundary_volume, gather, density_pressure, exposure,
@@ -29,6 +29,7 @@ from .sph import (
     INTEGRATE_POSITIONS,
     INTEGRATE_VELOCITIES,
     NEIGHBOUR_GRID,
+    PERIODIC,
     SURFACE_TENSION,
     WALLS,
     XSPH,
@@ -44,6 +45,7 @@ PIPELINE = (
     INTEGRATE_POSITIONS,
     DFSPH_ADVECT,
     WALLS,
+    PERIODIC,
     NEIGHBOUR_GRID,
     EROSION_FLUSH,
     DETACH,

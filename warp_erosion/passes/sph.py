@@ -33,13 +33,14 @@ def _neighbour_grid(ws) -> None:
 
 
 def _xsph(ws) -> None:
-    ws.launch("xsph", k_integrate.compute_xsph_velocity, [ws.model, ws.grid, ws.state.struct])
+    kernel = k_integrate.xsph_kernel(ws.features.periodic)
+    ws.launch("xsph", kernel, [ws.model, ws.grid, ws.state.struct])
 
 
 def _integrate_positions(ws) -> None:
     f, g = ws.features, ws.neighbours
     g.begin()
-    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls, f.parking)
+    kernel = k_integrate.integrate_positions_kernel(f.xsph, f.walls, f.periodic, f.parking)
     ws.launch(
         "integrate_positions",
         kernel,
@@ -61,7 +62,9 @@ def _split_walls(ws) -> bool:
 
 def _density_pressure(ws) -> None:
     f = ws.features
-    kernel = k_density.density_pressure_kernel(f.eos, f.clamp_negative_pressure, f.walls, _split_walls(ws))
+    kernel = k_density.density_pressure_kernel(
+        f.eos, f.clamp_negative_pressure, f.walls, f.periodic, _split_walls(ws)
+    )
     ws.launch("density_pressure", kernel, [ws.model, ws.grid, ws.packed, ws.state.struct])
 
 
@@ -87,6 +90,7 @@ def _fluid_forces(ws) -> None:
         f.gradient_correction,
         f.no_slip,
         f.moving,
+        f.periodic,
         _split_walls(ws),
     )
     out, integrate_dt = accelerations_out(ws)
@@ -110,7 +114,8 @@ def _integrate_velocities(ws) -> None:
 
 
 def _boundary_volume(ws) -> None:
-    ws.launch("boundary_volume", k_boundary.compute_boundary_mass, [ws.model, ws.grid, ws.state.struct])
+    kernel = k_boundary.boundary_mass_kernel(ws.features.periodic)
+    ws.launch("boundary_volume", kernel, [ws.model, ws.grid, ws.state.struct])
 
 
 def _dt_reason(sim) -> str:
@@ -201,6 +206,26 @@ WALLS = PassSpec(
     None,
     why_not=lambda sim: '[domain].walls = "none": no ghosts, no projection compiled in',
     fused_into=lambda f: "integrate_positions" if f.wcsph else "dfsph_advect",
+)
+
+
+def _periodic_axes(sim) -> str:
+    return ", ".join(f'"{a}"' for a in sim.config.domain.periodic)
+
+
+PERIODIC = PassSpec(
+    "periodic",
+    ("step",),
+    "integrate_positions",
+    lambda f: f.is_periodic,
+    lambda sim: (
+        f"[domain].periodic = [{_periodic_axes(sim)}]: positions wrapped into the box in the position "
+        "kernel; every neighbour loop sums the periodic images (the force pass searches the grid, "
+        "not the density pass's lists); no wall on those axes"
+    ),
+    None,
+    why_not=lambda sim: "[domain].periodic = []: a bounded box, no periodic image compiled in",
+    fused_into=lambda f: "integrate_positions",
 )
 
 

@@ -47,7 +47,9 @@ class Workspace:
         n = self.state.particle_count
         self.particle_count = n
         cfg = scene.config
-        self.neighbours = NeighbourGrid(cfg.domain.lower, cfg.domain.upper, cell_size, n, device)
+        self.neighbours = NeighbourGrid(
+            cfg.domain.lower, cfg.domain.upper, cell_size, n, device, periodic=features.periodic
+        )
         self.neighbours.parking = features.parking
         self.grid = self.neighbours.grid
         self.list_capacity = max(0, int(list_capacity))
@@ -55,6 +57,7 @@ class Workspace:
         packed.points = wp.zeros(n, dtype=wp.vec4, device=device)
         packed.motion = wp.zeros(n, dtype=wp.vec4, device=device)
         packed.terms = wp.zeros(n, dtype=wp.vec2, device=device)
+        packed.surface = wp.zeros(n if features.solids else 0, dtype=wp.vec4, device=device)
         packed.neighbours = wp.zeros(self.list_capacity * n, dtype=wp.int32, device=device)
         packed.neighbour_count = wp.zeros(n, dtype=wp.int32, device=device)
         self.packed = packed
