@@ -42,8 +42,8 @@ SCENE = {
             "mesh": "box",
             "scale": [0.3, 0.06, 0.3],
             "translation": [0.0, -0.03, 0.0],
-            "erosion_rate": 400.0,
-            "critical_stress": 0.2,
+            "erosion_rate": 16.0,  # the top layer detaches in frame 2 (τ = μ du/dy ≈ 10 Pa here)
+            "critical_stress": 5.0,
         },
         {"name": "rock #2", "mesh": "box", "scale": [0.05, 0.05, 0.05], "translation": [0.3, 0.2, 0.0]},
     ],

@@ -38,6 +38,22 @@ def pressure_solvers() -> tuple[str, ...]:
     return tuple(str(c) for c in typing.get_args(hints["solver"]))
 
 
+def periodic_solvers() -> tuple[tuple[str, ...], dict[str, str]]:
+    """(the solvers of :func:`pressure_solvers` a periodic box runs, {solver: why not} for the
+    others): both analytic cases need periodic images, which a solver's scene check may refuse
+    (DFSPH's passes search none); the report names the refused ones and why."""
+    from ..config import SceneError, load_scene_config
+
+    ok, refused = [], {}
+    for solver in pressure_solvers():
+        try:
+            load_scene_config(taylor_green_scene(8, solver))
+            ok.append(solver)
+        except SceneError as error:
+            refused[solver] = str(error)
+    return tuple(ok), refused
+
+
 def _with_solver(fluid: dict, solver: str) -> dict:
     if has_config_key("fluid.solver"):
         fluid["solver"] = solver
@@ -261,7 +277,7 @@ def analytic_cases(plan: AnalyticPlan) -> list[tuple[str, str, typing.Callable[.
     import functools
 
     cases = []
-    for solver in pressure_solvers():
+    for solver in periodic_solvers()[0]:
         for n in plan.tg_cells:
             run = functools.partial(run_taylor_green, n, solver)
             cases.append(("taylor_green", f"taylor_green {solver:6s} {n:3d}²", run))
@@ -274,7 +290,7 @@ def analytic_cases(plan: AnalyticPlan) -> list[tuple[str, str, typing.Callable[.
 def analytic_study(device: str, plan: AnalyticPlan | None = None, progress=print) -> dict[str, list[dict]]:
     """Run every analytic case of ``plan`` on ``device`` (after a warm-up compile of each)."""
     plan = AnalyticPlan() if plan is None else plan
-    for solver in pressure_solvers():  # compile outside the timed runs
+    for solver in periodic_solvers()[0]:  # compile outside the timed runs
         run_taylor_green(8, solver, device=device, t_end=0.004)
         run_poiseuille(6, solver, device=device, t_end=0.02)
     results: dict[str, list[dict]] = {"taylor_green": [], "poiseuille": []}
@@ -296,6 +312,7 @@ def analytic_markdown(results: dict[str, list[dict]], meta: dict[str, str]) -> s
         "",
         f"Generated {meta['date']} by `{meta['command']}` (Warp {meta['warp']}); each run timed once.",
         "",
+        *(f"Not run with `{solver}`: {why}." + "\n" for solver, why in periodic_solvers()[1].items()),
         "### Taylor–Green vortex (kinetic-energy decay rate against -4νk², k = 2π/L)",
         "",
         "| solver | cells | particles | dt [s] | steps | wall [s] | fitted rate [1/s] | exact [1/s] | error |",
