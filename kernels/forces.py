@@ -96,13 +96,16 @@ def solid_acceleration(
     alpha: float,
     sound_speed: float,
     with_alpha: bool,
+    with_correction: bool,
+    correction: wp.mat33,
 ) -> wp.vec3:
     """Acceleration of a fluid particle from one solid sample (or its wall image) at -r.
 
     Akinci 2012 with the pressure mirrored (p_b = p_i, ρ_b = ρ_i), friction as viscosity
     against the sample moving at Morris's extrapolated ``v_b = (1 - β) v_i`` (``no_slip`` = β,
     :func:`no_slip_factor`), and the artificial viscosity a fluid neighbour at rest would give:
-    ``a = -Ψ_b (2 p_i/ρ_i² + Π) ∇W_spiky - μ_b Ψ_b β/(ρ_i ρ0) ∇²W_visc v_i``.
+    ``a = -Ψ_b (2 p_i/ρ_i² + Π) ∇W_spiky - μ_b Ψ_b β/(ρ_i ρ0) ∇²W_visc v_i``; with
+    ``with_correction`` the pressure gradient is renormalised, ``L_i ∇W`` (``correction`` = L_i).
     """
     r2 = wp.dot(r, r)
     if not (r2 < h * h):
@@ -112,7 +115,10 @@ def solid_acceleration(
         coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
     lap = lap_w_viscosity(wp.sqrt(r2), h)
     friction = boundary_viscosity * psi * no_slip / (rho_i * rest_density) * lap
-    return -coef * grad_w_spiky(r, h) - friction * v_i
+    grad = grad_w_spiky(r, h)
+    if with_correction:
+        grad = correction * grad
+    return -coef * grad - friction * v_i
 
 
 @wp.struct
@@ -124,34 +130,6 @@ class SolidNeighbour:
     depth: float
     v: wp.vec3
     """The sample's velocity (moving solids; left 0 otherwise)."""
-
-
-@wp.func
-def solid_acceleration_corrected(
-    r: wp.vec3,
-    h: float,
-    psi: float,
-    no_slip: float,
-    p_term_i: float,
-    v_i: wp.vec3,
-    rho_i: float,
-    rest_density: float,
-    boundary_viscosity: float,
-    alpha: float,
-    sound_speed: float,
-    with_alpha: bool,
-    correction: wp.mat33,
-) -> wp.vec3:
-    """:func:`solid_acceleration` with the pressure gradient renormalised, ``L_i ∇W``."""
-    r2 = wp.dot(r, r)
-    if not (r2 < h * h):
-        return wp.vec3(0.0)
-    coef = psi * 2.0 * p_term_i
-    if with_alpha:
-        coef += psi * monaghan_pi(v_i, r, rho_i, rest_density, alpha, sound_speed, h)
-    lap = lap_w_viscosity(wp.sqrt(r2), h)
-    friction = boundary_viscosity * psi * no_slip / (rho_i * rest_density) * lap
-    return -coef * (correction * grad_w_spiky(r, h)) - friction * v_i
 
 
 @wp.func
@@ -273,22 +251,6 @@ def force_terms(
         v_i = q.v
         if wp.static(with_moving):
             v_i = q.v - b.v  # friction and artificial viscosity against the moving sample
-        if wp.static(with_correction):
-            return a + solid_acceleration_corrected(
-                r,
-                q.h,
-                b.psi,
-                beta,
-                q.p_term,
-                v_i,
-                q.rho,
-                q.rest_density,
-                q.boundary_viscosity,
-                q.artificial_viscosity,
-                q.sound_speed,
-                wp.static(with_artificial_viscosity),
-                q.correction,
-            )
         return a + solid_acceleration(
             r,
             q.h,
@@ -302,6 +264,8 @@ def force_terms(
             q.artificial_viscosity,
             q.sound_speed,
             wp.static(with_artificial_viscosity),
+            wp.static(with_correction),
+            q.correction,
         )
 
     @wp.func
