@@ -141,24 +141,14 @@ def place_sites(
     if e >= free_count(flags, free_rank):
         return
     i = free_list[e]
-    zero = wp.vec3(0.0)
+    clear_slot(state, i)  # what a fresh particle shares with a retired one, then its own
     state.phase[i] = FLUID
     state.positions[i] = sites[s] + shift
     state.velocities[i] = velocity
     state.accelerations[i] = gravity
     state.density[i] = rest_density
-    state.pressure[i] = 0.0
     state.mass[i] = mass
-    state.boundary_mass[i] = 0.0
     state.ids[i] = id_base + counts[EMITTED] + wp.int64(e)
-    state.normals[i] = zero
-    state.object_id[i] = -1
-    state.critical_stress[i] = 0.0
-    state.depth[i] = 0.0
-    state.exposed[i] = 0
-    state.remaining[i] = 1.0
-    state.shear_stress[i] = 0.0
-    state.fluid_velocity[i] = zero
 
 
 @wp.kernel
