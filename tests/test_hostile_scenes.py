@@ -20,7 +20,7 @@ import pytest
 from warp_erosion.config import SceneError, load_scene_config
 from warp_erosion.errors import InputError
 from warp_erosion.kernels import fields
-from warp_erosion.model import assembly
+from warp_erosion.model import size
 from warp_erosion.scene import Scene, flow_speed_warnings
 
 BOX = {"lower": [0.0, 0.0, 0.0], "upper": [0.1, 0.1, 0.1]}
@@ -245,7 +245,7 @@ def test_a_solid_sampled_too_finely_is_blamed_on_its_own_spacing():
 
 
 def test_a_scene_larger_than_the_device_memory_is_refused(monkeypatch):
-    monkeypatch.setattr(assembly, "device_memory_bytes", lambda device: 2**20)  # a 1 MiB device
+    monkeypatch.setattr(size, "device_memory_bytes", lambda device: 2**20)  # a 1 MiB device
     message = refusal({"fluid": {"spacing": 0.005, "block": [BOX]}})
     assert re.match(
         r"\[fluid\]\.spacing = 0\.005: the scene's ~8e\+03 particles .* need ~0\.00[45]\d* GiB on cpu",
@@ -257,24 +257,24 @@ def test_a_scene_larger_than_the_device_memory_is_refused(monkeypatch):
 def test_solver_bytes_per_particle_match_the_measured_layout():
     # docs/performance.md: 535 B per particle measured (arrays the solver holds, neighbour grid
     # included) at h = 2 spacings; the estimate leaves out only the grid's cells.
-    assert assembly.solver_bytes_per_particle(2.0) == pytest.approx(535, rel=0.01)
+    assert size.solver_bytes_per_particle(2.0) == pytest.approx(535, rel=0.01)
     # A scene with solids also packs each sample's normal and depth (Packed.surface, vec4).
     base = load_scene_config("dam_break")
     with_solid = load_scene_config("bunny_erosion")
-    assert assembly.option_bytes_per_particle(with_solid) - assembly.option_bytes_per_particle(base) == 16
+    assert size.option_bytes_per_particle(with_solid) - size.option_bytes_per_particle(base) == 16
     # Longer neighbour lists at h = 3 spacings: 4 B × (176 - 56) entries more.
-    assert assembly.solver_bytes_per_particle(3.0) - assembly.solver_bytes_per_particle(2.0) == 4 * 120
+    assert size.solver_bytes_per_particle(3.0) - size.solver_bytes_per_particle(2.0) == 4 * 120
 
 
 def test_solver_bytes_per_particle_follow_the_field_list(monkeypatch):
     extra = fields.Field("extra", fields.wp.vec3, True, "zeros", "test")
-    before = assembly.solver_bytes_per_particle(2.0)
+    before = size.solver_bytes_per_particle(2.0)
     monkeypatch.setattr(fields, "FIELDS", (*fields.FIELDS, extra))
-    assert assembly.solver_bytes_per_particle(2.0) == before + 2 * 12  # the field and its reorder copy
+    assert size.solver_bytes_per_particle(2.0) == before + 2 * 12  # the field and its reorder copy
 
 
 def test_the_device_memory_is_the_host_ram_on_the_cpu():
-    ram = assembly.device_memory_bytes("cpu")
+    ram = size.device_memory_bytes("cpu")
     assert 2**28 < ram < 2**50
 
 

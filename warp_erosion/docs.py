@@ -251,7 +251,7 @@ def _derived(table: TableDoc) -> list[str]:
 
 
 # Rules that involve more than one key; warp_erosion/config/ (checks.py: TABLE_CHECKS and the checks across tables; load.py),
-# model/assembly.py (check_scene_size, the overlap checks) and scene.py (the speed warnings)
+# model/size.py (check_scene_size), model/assembly.py (the overlap checks) and scene.py (the speed warnings)
 # enforce them. Keep in step with those functions.
 _CROSS_KEY_RULES = """\
 - A scene needs at least one `[[fluid.block]]`.

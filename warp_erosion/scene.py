@@ -33,13 +33,13 @@ from .config import (
 from .mesh import MeshError, load_mesh
 from .model import FLUID, SOLID
 from .model.assembly import (
-    MAX_PARTICLES,
     PlacedMesh,
     SolidObject,
     assemble_particles,
     fluid_particle_mass,
     poly6_lattice_sum,
 )
+from .model.size import MAX_PARTICLES
 
 __all__ = [
     "MACH_WARNING",

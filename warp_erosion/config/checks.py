@@ -465,7 +465,8 @@ def _check_speeds(config: SceneConfig) -> None:
 def _check_sources(config: SceneConfig) -> None:
     """Emitters start below ``[simulation].max_speed`` and inside the domain, and a face's rate
     is at most its full flow (the lattice cannot carry more); the capacity holds a layer."""
-    from ..model.assembly import MAX_PARTICLES, fluid_particle_mass
+    from ..model.assembly import fluid_particle_mass
+    from ..model.size import MAX_PARTICLES
     from ..model.sources import emitter_site_estimate, emitter_sites  # the solver's own lattice
 
     top, lower, upper = config.simulation.max_speed, config.domain.lower, config.domain.upper
