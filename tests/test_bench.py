@@ -239,3 +239,15 @@ def test_each_bench_module_imports_alone_in_a_fresh_interpreter(module):
     if proc.returncode and f"No module named '{OPTIONAL.get(module)}'" in proc.stderr:
         pytest.skip(f"{name} needs {OPTIONAL[module]}")
     assert proc.returncode == 0, proc.stderr
+
+
+def test_pass_rows_of_the_developed_flow_name_the_time_and_cover_a_step():
+    from warp_erosion.bench.solver import bench_passes
+
+    lattice = bench_passes("cpu", 500, steps=1)
+    developed = bench_passes("cpu", 500, steps=1, settle=0.05)
+    names = {r.case for r in lattice}  # each list runs slowest first: compare as sets
+    assert {r.case for r in developed} == {name + ", after 0.05 s of flow" for name in names}
+    assert {"density_pressure", "fluid_forces", "neighbour_grid"} <= names
+    for row in lattice + developed:
+        assert row.group == "passes" and row.ms >= 0 and row.particles == lattice[0].particles

@@ -156,17 +156,23 @@ def bench_solver(
     return rows
 
 
-def bench_passes(device: str, count: int, steps: int = 5) -> list[BenchRow]:
+def bench_passes(device: str, count: int, steps: int = 5, settle: float = 0.0) -> list[BenchRow]:
     """Where a step's time goes: each pass of the standard scene timed alone
     (:meth:`Simulation.profile_passes`; the device is synchronised around every pass, so the
-    rows add up to more than a normal step on CUDA, where launches overlap)."""
+    rows add up to more than a normal step on CUDA, where launches overlap). With ``settle`` > 0
+    after that much simulated time of the dam break (whole frames), the developed flow."""
     free_memory()
     sim = Simulation(load_scene(standard_scene(count)), device=device)
     sim.advance_steps(2)  # compile and warm up
+    while sim.time < settle:
+        sim.advance_frame()
     per_pass = sim.profile_passes(steps)
     total = sum(per_pass.values())
+    when = f", after {settle:g} s of flow" if settle else ""
     rows = [
-        BenchRow("passes", name, sim.particle_count, ms, notes=f"{100 * ms / total:.0f}% of the passes' sum")
+        BenchRow(
+            "passes", name + when, sim.particle_count, ms, notes=f"{100 * ms / total:.0f}% of the passes' sum"
+        )
         for name, ms in per_pass.items()
     ]
     del sim

@@ -11,7 +11,7 @@ from collections.abc import Iterable
 import warp as wp
 
 from .peer import bench_peer
-from .solver import LARGE_SIZES, bench_paper, bench_passes, bench_solver
+from .solver import DEVELOPED_TIME, LARGE_SIZES, bench_paper, bench_passes, bench_solver
 from .table import GROUPS, BenchRow, join_notes
 
 __all__ = ["MODULE_GROUPS", "MODULE_SIZES", "bench_modules", "run_benchmarks"]
@@ -143,7 +143,10 @@ def run_benchmarks(
                 device, solver_sizes, steps, repeats, developed=developed, without_lists=LARGE_SIZES
             )
         elif group == "passes":
-            rows += bench_passes(device, 10**6 if is_cuda else 10**5, steps)
+            count = 10**6 if is_cuda else 10**5
+            rows += bench_passes(device, count, steps)
+            if is_cuda or not quick:  # the developed flow: DEVELOPED_TIME of simulation first
+                rows += bench_passes(device, count, steps, settle=DEVELOPED_TIME)
         elif group == "peer":
             rows += bench_peer(device, 10 if is_cuda else steps, repeats, scaled=is_cuda or full)
         elif group == "paper":
