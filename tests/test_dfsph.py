@@ -576,3 +576,30 @@ def test_position_update_steps_with_the_density_solves_dt(device):
     assert np.diff(heights) == pytest.approx(
         [0.0, 0.002 * speeds[1], 0.0005 * speeds[2]], rel=1e-5, abs=1e-12
     )
+
+
+def test_both_layouts_of_the_pair_coefficients_step_alike(device):
+    """The listed pair coefficients lie slot by slot on the CPU (``Solve.by_row`` 1) and in the
+    lists' column layout on CUDA (0): the same sums from other addresses, so a frame of the
+    dam break stepped with either layout, on one device, ends bit for bit the same. (This is
+    how the CPU suite checks the CUDA layout's indexing.)"""
+    from warp_erosion.bench.solver import standard_scene
+    from warp_erosion.passes.dfsph import _solve
+
+    data = standard_scene(512)
+    data["fluid"]["solver"] = "dfsph"
+    ends = []
+    for flip in (False, True):
+        sim = Simulation(Scene(load_scene_config(data), device=device), device=device)
+        sim.use_graph = False
+        solve = _solve(sim.workspace)
+        if flip:
+            solve.by_row = 1 - solve.by_row
+        sim.advance_frame()
+        sim.advance_frame()
+        ends.append((solve.by_row, sim.step_count, _by_id(sim, "positions"), _by_id(sim, "velocities")))
+    (row_a, steps_a, x_a, v_a), (row_b, steps_b, x_b, v_b) = ends
+    assert row_a != row_b and steps_a == steps_b > 0
+    assert np.abs(v_a).max() > 0.1  # the column is falling
+    np.testing.assert_array_equal(x_a, x_b)
+    np.testing.assert_array_equal(v_a, v_b)
