@@ -10,16 +10,19 @@ device and all deterministic:
    ``min_j |x_s - x_j| ≥ radius ≥ s/2`` over fluid and solid
    particles (a neighbour-grid query; inactive slots are parked out of the grid or skipped).
 3. an exclusive scan of the acceptances numbers the accepted sites e = 0, 1, ...;
-   :func:`place_sites` puts accepted site e into free slot e (while there is one) as a fluid
+   :func:`place_sites_kernel` puts accepted site e into free slot e (while there is one) as a fluid
    particle of mass m = ρ0 s³ at the emitter's velocity, with id ``id_base + emitted + e``;
 4. :func:`count_emission` (one thread) adds the placed count and mass to the budget, and the
    accepted sites that found no slot to ``dropped`` (the host warns).
 
-A sink (:func:`retire_in_sinks`) turns every fluid particle inside it into an inactive slot:
+A sink (:func:`retire_kernel`) turns every fluid particle inside it into an inactive slot:
 its mass and count go to the budget (float64 atomics of float32 masses: exact sums, so
 their order cannot matter) and the slot is cleared (:func:`clear_slot`) to the one state every
-inactive slot holds, which is also how the scene's spare slots start.
+inactive slot holds, which is also how the scene's spare slots start (the solid-only fields
+only in a scene with solid samples: elsewhere they are empty, kernels/fields.py).
 """
+
+import functools
 
 import warp as wp
 
@@ -45,8 +48,9 @@ SINK_HALF_SPACE = wp.constant(1)
 
 @wp.func
 def clear_slot(state: State, i: int):
-    """Every persistent field of slot i set to the inactive state: at the origin, at rest,
-    massless, no id, no object, nothing eroded (``remaining`` 1, as a fresh slot)."""
+    """The fields every particle has, of slot i, set to the inactive state: at the origin, at
+    rest, massless, no id (a scene with solid samples clears theirs too,
+    :func:`clear_solid_fields`)."""
     zero = wp.vec3(0.0)
     state.phase[i] = INACTIVE
     state.positions[i] = zero
@@ -55,8 +59,16 @@ def clear_slot(state: State, i: int):
     state.density[i] = 0.0
     state.pressure[i] = 0.0
     state.mass[i] = 0.0
-    state.boundary_mass[i] = 0.0
     state.ids[i] = wp.int64(-1)
+
+
+@wp.func
+def clear_solid_fields(state: State, i: int):
+    """The solid-only fields of slot i (kernels/fields.py ``SOLIDS``) set to their ``absent``
+    values: no object, nothing eroded (``remaining`` 1, as a fresh slot). Compiled in only
+    where the scene has solid samples: elsewhere these fields are empty."""
+    zero = wp.vec3(0.0)
+    state.boundary_mass[i] = 0.0
     state.normals[i] = zero
     state.object_id[i] = -1
     state.critical_stress[i] = 0.0
@@ -114,41 +126,50 @@ def free_count(flags: wp.array(dtype=wp.int32), rank: wp.array(dtype=wp.int32)) 
     return rank[n - 1] + flags[n - 1]
 
 
-@wp.kernel
-def place_sites(
-    sites: wp.array(dtype=wp.vec3),
-    shift: wp.vec3,
-    velocity: wp.vec3,
-    accept: wp.array(dtype=wp.int32),
-    accept_rank: wp.array(dtype=wp.int32),
-    flags: wp.array(dtype=wp.int32),
-    free_rank: wp.array(dtype=wp.int32),
-    free_list: wp.array(dtype=wp.int32),
-    mass: float,
-    rest_density: float,
-    gravity: wp.vec3,
-    id_base: wp.int64,
-    counts: wp.array(dtype=wp.int64),
-    state: State,
-):
-    """Accepted site e becomes a fluid particle in free slot e (while free slots last): at
-    rest density, zero pressure, accelerating under gravity (Verlet's a until the next force
-    pass), id ``id_base + emitted + e``."""
-    s = wp.tid()
-    if accept[s] == 0:
-        return
-    e = accept_rank[s]
-    if e >= free_count(flags, free_rank):
-        return
-    i = free_list[e]
-    clear_slot(state, i)  # what a fresh particle shares with a retired one, then its own
-    state.phase[i] = FLUID
-    state.positions[i] = sites[s] + shift
-    state.velocities[i] = velocity
-    state.accelerations[i] = gravity
-    state.density[i] = rest_density
-    state.mass[i] = mass
-    state.ids[i] = id_base + counts[EMITTED] + wp.int64(e)
+@functools.cache
+def place_sites_kernel(solids: bool):
+    """:data:`place_sites`, clearing the solid-only fields of the slots it fills where the
+    scene has solid samples (``solids``)."""
+
+    @wp.kernel(module="unique")
+    def place_sites(
+        sites: wp.array(dtype=wp.vec3),
+        shift: wp.vec3,
+        velocity: wp.vec3,
+        accept: wp.array(dtype=wp.int32),
+        accept_rank: wp.array(dtype=wp.int32),
+        flags: wp.array(dtype=wp.int32),
+        free_rank: wp.array(dtype=wp.int32),
+        free_list: wp.array(dtype=wp.int32),
+        mass: float,
+        rest_density: float,
+        gravity: wp.vec3,
+        id_base: wp.int64,
+        counts: wp.array(dtype=wp.int64),
+        state: State,
+    ):
+        """Accepted site e becomes a fluid particle in free slot e (while free slots last): at
+        rest density, zero pressure, accelerating under gravity (Verlet's a until the next force
+        pass), id ``id_base + emitted + e``."""
+        s = wp.tid()
+        if accept[s] == 0:
+            return
+        e = accept_rank[s]
+        if e >= free_count(flags, free_rank):
+            return
+        i = free_list[e]
+        clear_slot(state, i)  # what a fresh particle shares with a retired one, then its own
+        if wp.static(solids):
+            clear_solid_fields(state, i)
+        state.phase[i] = FLUID
+        state.positions[i] = sites[s] + shift
+        state.velocities[i] = velocity
+        state.accelerations[i] = gravity
+        state.density[i] = rest_density
+        state.mass[i] = mass
+        state.ids[i] = id_base + counts[EMITTED] + wp.int64(e)
+
+    return place_sites
 
 
 @wp.kernel
@@ -180,24 +201,34 @@ def in_sink(x: wp.vec3, kind: int, a: wp.vec3, b: wp.vec3) -> bool:
     return wp.dot(x - a, b) > 0.0
 
 
-@wp.kernel
-def retire_in_sinks(
-    kinds: wp.array(dtype=wp.int32),
-    a: wp.array(dtype=wp.vec3),
-    b: wp.array(dtype=wp.vec3),
-    counts: wp.array(dtype=wp.int64),
-    masses: wp.array(dtype=wp.float64),
-    state: State,
-):
-    """Fluid particles inside any sink become inactive slots; their count and mass go to the
-    budget's ``SUNK`` entries."""
-    i = wp.tid()
-    if state.phase[i] != FLUID:
-        return
-    x = state.positions[i]
-    for k in range(kinds.shape[0]):
-        if in_sink(x, kinds[k], a[k], b[k]):
-            wp.atomic_add(counts, SUNK, wp.int64(1))
-            wp.atomic_add(masses, SUNK, wp.float64(state.mass[i]))
-            clear_slot(state, i)
+@functools.cache
+def retire_kernel(solids: bool):
+    """:data:`retire_in_sinks`, clearing the solid-only fields of the slots it retires where
+    the scene has solid samples (``solids``): an eroded sample that became fluid carries its
+    object and erosion state into the sink."""
+
+    @wp.kernel(module="unique")
+    def retire_in_sinks(
+        kinds: wp.array(dtype=wp.int32),
+        a: wp.array(dtype=wp.vec3),
+        b: wp.array(dtype=wp.vec3),
+        counts: wp.array(dtype=wp.int64),
+        masses: wp.array(dtype=wp.float64),
+        state: State,
+    ):
+        """Fluid particles inside any sink become inactive slots; their count and mass go to the
+        budget's ``SUNK`` entries."""
+        i = wp.tid()
+        if state.phase[i] != FLUID:
             return
+        x = state.positions[i]
+        for k in range(kinds.shape[0]):
+            if in_sink(x, kinds[k], a[k], b[k]):
+                wp.atomic_add(counts, SUNK, wp.int64(1))
+                wp.atomic_add(masses, SUNK, wp.float64(state.mass[i]))
+                clear_slot(state, i)
+                if wp.static(solids):
+                    clear_solid_fields(state, i)
+                return
+
+    return retire_in_sinks

@@ -120,7 +120,7 @@ def _emit_once(points, phase, sites, radius, device):
         counts,
         state.struct,
     ]
-    wp.launch(k_sources.place_sites, m, args, device=device)
+    wp.launch(k_sources.place_sites_kernel(True), m, args, device=device)
     args = [accept, accept_rank, flags, rank, 0.008, counts, masses]
     wp.launch(k_sources.count_emission, 1, args, device=device)
     return state, accept.numpy(), counts.numpy(), masses.numpy()
@@ -194,7 +194,9 @@ def test_sinks_retire_exactly_the_fluid_inside(device, shape):
     kinds = wp.array([0 if shape == "box" else 1], dtype=wp.int32, device=device)
     wa = wp.array([a], dtype=wp.vec3, device=device)
     wb = wp.array([b], dtype=wp.vec3, device=device)
-    wp.launch(k_sources.retire_in_sinks, 500, [kinds, wa, wb, counts, masses, state.struct], device=device)
+    wp.launch(
+        k_sources.retire_kernel(True), 500, [kinds, wa, wb, counts, masses, state.struct], device=device
+    )
     out = state.numpy()
     np.testing.assert_array_equal(out["phase"] == INACTIVE, retire | (phase == INACTIVE))
     assert counts.numpy()[k_sources.SUNK] == retire.sum()

@@ -68,13 +68,22 @@ def _grid_bytes_per_particle() -> int:
     return sum(a.capacity for a in arrays) // n
 
 
+@functools.cache
+def _solid_field_bytes() -> int:
+    """Bytes per particle of the solid samples' own fields (kernels/fields.py ``SOLID_ONLY``)."""
+    from ..kernels.fields import FIELDS, SOLIDS
+
+    return sum(wp.types.type_size_in_bytes(f.dtype) for f in FIELDS if f.needed_for == SOLIDS)
+
+
 OPTIONAL_PACKED = ("correction", "surface")  # allocated only when asked: option_bytes_per_particle
 
 
 def option_bytes_per_particle(config: SceneConfig) -> int:
     """Device bytes per particle of the options a scene switches on: the Bonet & Lok matrices
-    (a mat33, ``[fluid].gradient_correction``), the Akinci 2013 normals (a vec3, σ > 0), the
-    solid samples' normal and depth for the no-slip friction (a vec4, with solids), and the
+    (a mat33, ``[fluid].gradient_correction``), the Akinci 2013 normals (a vec3, σ > 0), with
+    solids the solid samples' own fields (``Field.needed_for`` "solids", 52 B) and their packed
+    normal and depth for the no-slip friction (a vec4), and the
     conditional scratch fields (``Field.needed_for``): the XSPH velocity (a vec3, XSPH > 0) and
     a' kept apart from a (a vec3, with surface tension or the DFSPH solver); and the DFSPH
     solve's own arrays, 1,376 B at h = 2 spacings, most of it its per-pair coefficients."""
@@ -83,7 +92,7 @@ def option_bytes_per_particle(config: SceneConfig) -> int:
     if fluid.surface_tension > 0.0 and fluid.surface_tension_model == "akinci2013":
         extra += 12
     if config.solid:
-        extra += 16
+        extra += 16 + _solid_field_bytes()
     if fluid.xsph > 0.0:
         extra += 12
     if fluid.surface_tension > 0.0 or fluid.solver == "dfsph":
@@ -100,7 +109,7 @@ def option_bytes_per_particle(config: SceneConfig) -> int:
 def solver_bytes_per_particle(smoothing_ratio: float, list_capacity: int | None = None) -> int:
     """Device bytes the solver allocates per particle at ``smoothing_ratio`` = h / spacing,
     from its layout: every field of :data:`~warp_erosion.kernels.fields.FIELDS` (the
-    conditional scratch ones are :func:`option_bytes_per_particle`'s), the frame reorder's one
+    conditional ones, solid-only and scratch, are :func:`option_bytes_per_particle`'s), the frame reorder's one
     buffer (the largest persistent field), the neighbour grid's per-particle arrays, and the
     packed scratch of :class:`~warp_erosion.kernels.model.Packed` with its neighbour lists
     (``list_capacity`` int32 entries a particle, default ``default_list_capacity``;

@@ -104,14 +104,20 @@ class ParticleState:
         device: wp.context.Device | str | None = None,
         uses: frozenset[str] | None = None,
     ):
-        """``uses``: the scene's uses of the conditional scratch fields (``Field.needed_for``);
-        a field whose use is not among them is allocated empty. None: every field in full."""
+        """``uses``: the scene's uses of the conditional fields (``Field.needed_for``: the solid
+        samples' own fields, the XSPH and velocity-update scratch); a field whose use is not
+        among them is allocated empty. None: every field in full."""
         n = len(particles)
         self.device = wp.get_device(device)
         self.particle_count = n
         self.struct = State()
+        self.absent: frozenset[str] = frozenset(
+            f.name for f in FIELDS if f.needed_for and uses is not None and f.needed_for not in uses
+        )
+        """The fields allocated empty (length 0) for this scene."""
+        self._absent_value = {f.name: f.absent for f in FIELDS}
         for f in FIELDS:
-            if f.needed_for and uses is not None and f.needed_for not in uses:
+            if f.name in self.absent:
                 array = wp.zeros(0, dtype=f.dtype, device=self.device)
             elif f.init == "particles":
                 array = wp.array(getattr(particles, f.name), dtype=f.dtype, device=self.device)
@@ -126,8 +132,23 @@ class ParticleState:
             setattr(self.struct, f.name, array)
 
     def numpy(self, names: tuple[str, ...] = ARRAYS) -> dict[str, np.ndarray]:
-        """Copy the named arrays to the host."""
-        return {k: getattr(self, k).numpy() for k in names}
+        """Copy the named arrays to the host. A persistent field allocated empty (a solid-only
+        field in a scene without solid samples) reads as ``particle_count`` copies of its
+        ``Field.absent`` value, which every particle of such a scene holds (a fluid particle's
+        ``object_id`` -1, ``remaining`` 1, the rest 0): outputs and digests see the same arrays
+        as when the field was allocated in full."""
+        out = {}
+        for k in names:
+            values = getattr(self, k).numpy()
+            if k in self.absent and k in self.PERSISTENT:
+                shape = (self.particle_count, *values.shape[1:])
+                values = np.full(shape, self._absent_value[k], dtype=values.dtype)
+            out[k] = values
+        return out
+
+    def allocated(self, names: tuple[str, ...] = ARRAYS) -> tuple[str, ...]:
+        """The fields of ``names`` this state allocates in full (not in :attr:`absent`)."""
+        return tuple(k for k in names if k not in self.absent)
 
     def count(self, phase: int) -> int:
         """Number of particles currently in ``phase`` (a device → host copy)."""

@@ -114,12 +114,15 @@ def verlet_in_force_kernel(features: Features) -> bool:
 
 
 @functools.cache
-def scratch_uses(features: Features) -> frozenset[str]:
-    """The uses of the conditional scratch fields (``Field.needed_for``) that ``features`` have:
-    ``"xsph"`` with XSPH, ``"velocity_update"`` where a' is kept apart from a (a step pass adds
-    to it after the force kernel, or the DFSPH solver, which predicts velocities from it). The
-    others are allocated empty: 24 B per particle in a plain scene."""
+def field_uses(features: Features) -> frozenset[str]:
+    """The uses of the conditional fields (``Field.needed_for``) that ``features`` have:
+    ``"solids"`` with a solid sample (the samples' own fields, 52 B a particle), ``"xsph"``
+    with XSPH, ``"velocity_update"`` where a' is kept apart from a (a step pass adds to it after
+    the force kernel, or the DFSPH solver, which predicts velocities from it). The others are
+    allocated empty: 76 B per particle in a plain fluid-only scene."""
     uses = {"xsph"} if features.xsph else set()
+    if features.solids:
+        uses.add("solids")
     if not verlet_in_force_kernel(features) or not features.wcsph:
         uses.add("velocity_update")
     return frozenset(uses)

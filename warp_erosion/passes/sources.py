@@ -156,7 +156,7 @@ class Sources:
         )
         wp.utils.array_scan(accept, rank, inclusive=False)
         wp.launch(
-            k_sources.place_sites,
+            k_sources.place_sites_kernel(ws.features.solids),
             count,
             [
                 sites,
@@ -242,7 +242,7 @@ def _sinks(ws) -> None:
     src = ws.sources
     ws.launch(
         "sinks",
-        k_sources.retire_in_sinks,
+        k_sources.retire_kernel(ws.features.solids),
         [src.sink_kinds, src.sink_a, src.sink_b, src.counts, src.masses, ws.state.struct],
     )
 

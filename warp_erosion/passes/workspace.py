@@ -19,7 +19,7 @@ from ..kernels.model import Packed
 from ..model.features import Features
 from ..model.state import ParticleState
 from ..neighbours import NeighbourGrid
-from .registry import scratch_uses
+from .registry import field_uses
 
 
 def default_list_capacity(smoothing_ratio: float) -> int:
@@ -53,7 +53,7 @@ class Workspace:
         self.model = model
         self.features = features
         self.device = device
-        self.state = ParticleState(scene.particles, device, scratch_uses(features))
+        self.state = ParticleState(scene.particles, device, field_uses(features))
         n = self.state.particle_count
         self.particle_count = n
         cfg = scene.config

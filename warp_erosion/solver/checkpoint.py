@@ -52,7 +52,10 @@ def state_digest(sim) -> str:
 
 
 def capture(sim) -> dict[str, np.ndarray]:
-    data = sim.state.numpy(ARRAYS) | _carried(sim)
+    """The checkpoint of ``sim``: every persistent field it allocates (a scene without solid
+    samples has none of the solid-only ones, :data:`~warp_erosion.kernels.fields.SOLID_ONLY`,
+    and saves none), the carried arrays, the counters and the sources' state."""
+    data = sim.state.numpy(sim.state.allocated(ARRAYS)) | _carried(sim)
     for name in SCALARS:
         data[name] = np.asarray(getattr(sim, name))
     data["warned_limits"] = np.asarray(sorted(sim.warned_limits), dtype=str)
@@ -64,7 +67,10 @@ def capture(sim) -> dict[str, np.ndarray]:
 
 def apply(sim, data) -> None:
     """Load ``data`` into ``sim`` (a SceneError, naming what does not fit, if it is not a
-    checkpoint of this scene)."""
+    checkpoint of this scene). A checkpoint written before the solid-only fields were left out
+    of scenes without solid samples holds them in full: each must then hold its
+    ``Field.absent`` value throughout (as every particle of such a scene does), and is not
+    loaded."""
     if "fingerprint" not in data or str(data["fingerprint"]) != sim.config_fingerprint():
         raise SceneError(
             "--resume: the checkpoint was written for a different scene "
@@ -73,12 +79,17 @@ def apply(sim, data) -> None:
     sources = sim.workspace.sources
     extra = CHECKPOINT_KEYS if sources is not None else ()
     carried = {f"carried.{name}": array for name, array in sim.workspace.carried.items()}
-    missing = [k for k in (*ARRAYS, *carried, *SCALARS, "warned_limits", *extra) if k not in data]
+    state = sim.state
+    needed = (*state.allocated(ARRAYS), *carried, *SCALARS, "warned_limits", *extra)
+    missing = [k for k in needed if k not in data]
     if missing:
         raise SceneError(f"--resume: the checkpoint lacks {', '.join(missing)}; run without --resume")
     for name in ARRAYS:
+        if name in state.absent:
+            _check_absent(state, name, data)
+            continue
         values = np.asarray(data[name])
-        target = getattr(sim.state, name)
+        target = getattr(state, name)
         expected = (target.shape[0], *getattr(target.dtype, "_shape_", ()))
         if values.shape != expected:
             raise SceneError(
@@ -98,3 +109,17 @@ def apply(sim, data) -> None:
     sim.warned_limits = {str(v) for v in np.asarray(data["warned_limits"]).reshape(-1)}
     if sources is not None:
         sources.apply(data)
+
+
+def _check_absent(state, name: str, data) -> None:
+    """A field ``state`` allocates empty, in a checkpoint that has it (an older one): it must
+    hold the field's absent value for every particle, which is all this scene can hold."""
+    if name not in data:
+        return
+    values = np.asarray(data[name])
+    expected = state.numpy((name,))[name]
+    if values.shape != expected.shape or not np.array_equal(values, expected):
+        raise SceneError(
+            f"--resume: checkpoint field {name} holds solid-sample values (shape {values.shape}), "
+            "but this scene has no solid samples; run without --resume"
+        )

@@ -493,7 +493,7 @@ class Simulation:
     def sample_spacing(self) -> np.ndarray:
         """Spacing [m] of each particle's lattice: the fluid spacing, or its solid's."""
         spacing = np.full(self.particle_count, self.config.fluid.spacing, np.float32)
-        object_id = self.state.object_id.numpy()
+        object_id = self.state.numpy(("object_id",))["object_id"]
         for k, obj in enumerate(self.scene.solids):
             spacing[object_id == k] = obj.config.spacing or self.config.fluid.spacing
         return spacing
