@@ -254,10 +254,10 @@ def test_a_scene_larger_than_the_device_memory_is_refused(monkeypatch):
     monkeypatch.setattr(size, "device_memory_bytes", lambda device: 2**20)  # a 1 MiB device
     message = refusal({"fluid": {"spacing": 0.005, "block": [BOX]}})
     assert re.match(
-        r"\[fluid\]\.spacing = 0\.005: the scene's ~8e\+03 particles .* need ~0\.00[45]\d* GiB on cpu",
+        r"\[fluid\]\.spacing = 0\.005: the scene's ~8e\+03 particles .* need ~0\.00[34]\d* GiB on cpu",
         message,
     )
-    assert "(408 B each)" in message and "more than its 0.000977 GiB" in message
+    assert "(292 B each)" in message and "more than its 0.000977 GiB" in message
 
 
 _TENSION = {"fluid": {"spacing": 0.02, "xsph": 0.1, "surface_tension": 0.05, "block": [BOX]}}
@@ -272,8 +272,8 @@ _DFSPH = {"fluid": {"spacing": 0.02, "solver": "dfsph", "block": [BOX]}}
 def test_the_bytes_per_particle_estimate_matches_what_a_simulation_holds(scene, lists):
     # docs/performance.md's table: the estimate read off the layout against every array a built
     # simulation holds (what the bench counts on the CPU), less the grid's cells, which are per
-    # cell; with lists (56 entries at h = 2 spacings), without, with XSPH and surface tension
-    # (the conditional scratch fields), with DFSPH's solve and with solids.
+    # cell; with lists (40 entries at h = 2 spacings), without, with XSPH and surface tension
+    # (the conditional scratch fields), with DFSPH's solve and with solids (their own fields).
     from warp_erosion.bench.timing import array_bytes
     from warp_erosion.scene import load_scene
     from warp_erosion.solver import Simulation
@@ -288,18 +288,20 @@ def test_the_bytes_per_particle_estimate_matches_what_a_simulation_holds(scene, 
     assert held == pytest.approx(per, abs=8.0), (held, per)
 
 
-def test_the_plain_layout_is_408_bytes_with_lists_and_184_without():
-    assert size.solver_bytes_per_particle(2.0) == 408
-    assert size.solver_bytes_per_particle(2.0, 0) == 184
+def test_the_plain_layout_is_292_bytes_with_lists_and_132_without():
+    assert size.solver_bytes_per_particle(2.0) == 292
+    assert size.solver_bytes_per_particle(2.0, 0) == 132
     base = load_scene_config("dam_break")
-    # A scene with solids also packs each sample's normal and depth (Packed.surface, vec4).
+    # A scene with solids also holds the samples' own fields (52 B: normals, object id, critical
+    # stress, depth, exposed, remaining, shear stress, fluid velocity, boundary mass) and packs
+    # each sample's normal and depth (Packed.surface, vec4).
     assert (
         size.option_bytes_per_particle(load_scene_config("bunny_erosion"))
         - size.option_bytes_per_particle(base)
-        == 16
+        == 52 + 16
     )
-    # Longer neighbour lists at h = 3 spacings: 4 B × (176 - 56) entries more.
-    assert size.solver_bytes_per_particle(3.0) - size.solver_bytes_per_particle(2.0) == 4 * 120
+    # Longer neighbour lists at h = 3 spacings: 4 B × (120 - 40) entries more.
+    assert size.solver_bytes_per_particle(3.0) - size.solver_bytes_per_particle(2.0) == 4 * 80
 
 
 def test_solver_bytes_per_particle_follow_the_field_list(monkeypatch):
@@ -434,11 +436,11 @@ def test_a_bad_list_capacity_is_refused_in_one_line(bad):
 
 def test_lists_may_pass_two_to_the_31_entries():
     # The lists are one 2-D array (capacity × slots) whose byte offsets are 64-bit: a 10⁸-particle
-    # scene keeps its 56 entries a particle (5.6e9 in all), as the estimate counts them.
+    # scene keeps its 40 entries a particle (4e9 in all), as the estimate counts them.
     base = load_scene_config("dam_break")
-    assert size.scene_bytes_per_particle(base) == 408 + size.option_bytes_per_particle(base)
+    assert size.scene_bytes_per_particle(base) == 292 + size.option_bytes_per_particle(base)
     need = size.solver_memory_bytes(1e8, base)
-    assert 408e8 < need < 420e8
+    assert 292e8 < need < 304e8
 
 
 def test_unused_scratch_fields_are_allocated_empty():

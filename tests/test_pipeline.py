@@ -239,7 +239,8 @@ def test_verlet_velocity_update_in_the_force_kernel_matches_its_own_pass(device,
 
 @pytest.mark.parametrize("ratio", [1.5, 2.0, 3.0])
 def test_neighbour_lists_hold_every_neighbour_of_a_settling_fluid(device, ratio):
-    # The default capacity (1.5 × the lattice sites within h) leaves room for compression:
+    # The default capacity (the lattice sites within h, rounded up to a multiple of 8) leaves
+    # room for the compression of a settling column:
     # no particle of a column settling on the floor needs the force kernel's fallback search.
     sim = Simulation(_scene(fluid__smoothing_ratio=ratio), device)
     for _ in range(20):

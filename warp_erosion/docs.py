@@ -283,9 +283,10 @@ _CROSS_KEY_RULES = """\
 - An image has at most 8192 × 8192 pixels in all; an animation holds its frames (3 bytes a
   pixel) until the end, at most 4 GiB. `[render].eye` may not sit on the target or look
   straight along Y (the camera's up); `[render].light` must not be zero.
-- All blocks and solids together may hold at most 2 × 10⁷ particles, estimated from their
+- All blocks and solids together may hold at most 1.2 × 10⁸ particles, estimated from their
   volumes before anything is sampled, and must fit the device's memory (the solver's bytes
-  per particle, ~532 at `smoothing_ratio` = 2, against the GPU's memory or the host's RAM).
+  per particle, ~292 at `smoothing_ratio` = 2 without solids and ~360 with them, against the
+  GPU's memory or the host's RAM).
 - Loading warns (it does not refuse) when a block's speed, or the free-fall speed over the
   domain's height sqrt(2 g H), exceeds 0.3 of the sound speed.
 - Fluid inside a solid mesh, or closer than 0.9 spacing to a solid sample, is removed; if

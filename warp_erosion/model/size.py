@@ -37,7 +37,7 @@ __all__ = [
 
 MAX_PARTICLES = 120_000_000
 """Most particles a scene may hold, fluid and solid samples of every block and object together
-(10⁸ with a margin: issue 17's size for one 80 GB GPU, 408 B each, 184 B without neighbour lists); beyond
+(10⁸ with a margin: issue 17's size for one 80 GB GPU, 292 B each fluid-only, 132 B without neighbour lists); beyond
 this, or beyond the device's memory (:func:`check_scene_size`), a scene is refused before anything
 is sampled. Each block or
 object on its own is also held to it, since its sampling lattice is allocated whole."""
@@ -113,8 +113,8 @@ def solver_bytes_per_particle(smoothing_ratio: float, list_capacity: int | None 
     buffer (the largest persistent field), the neighbour grid's per-particle arrays, and the
     packed scratch of :class:`~warp_erosion.kernels.model.Packed` with its neighbour lists
     (``list_capacity`` int32 entries a particle, default ``default_list_capacity``;
-    ``surface``, 16 B, only with ``solids``, as the workspace allocates it). 408 B at h = 2
-    spacings with lists, 184 B without (docs/performance.md)."""
+    ``surface``, 16 B, only with ``solids``, as the workspace allocates it). 292 B at h = 2
+    spacings with lists, 132 B without (docs/performance.md)."""
     from ..kernels.fields import FIELDS
     from ..kernels.model import Packed
     from ..passes.workspace import default_list_capacity

@@ -23,11 +23,16 @@ from .registry import field_uses
 
 
 def default_list_capacity(smoothing_ratio: float) -> int:
-    """Neighbour-list entries per particle: 1.5 × the lattice sites within h of a particle,
-    (4/3)π (h/spacing)³ (about 34 at h = 2 spacings: capacity 56), rounded up to a multiple of 8,
-    at least 32. A fluid compressed or crowded by solid samples beyond that is searched again."""
+    """Neighbour-list entries per particle: the lattice sites within h of a particle,
+    (4/3)π (h/spacing)³ (about 34 at h = 2 spacings: capacity 40), rounded up to a multiple of
+    8, at least 32. A particle with more neighbours (a fluid compressed, or crowded by solid
+    samples) is searched again over the grid, in the list's order, so the capacity changes the
+    speed, never the results. Measured on the 2-core CPU (docs/performance.md, 2026-12-18): 40
+    entries where 56 were (1.5 × the sites) save 64 B a particle, at the same step times in
+    the standard dam break after 0.25 s (0.006% of its particles overflow) and the default bunny
+    scene (2.7%); 32 overflow 37% of the dam break and cost 18%."""
     sites = 4.0 / 3.0 * math.pi * float(smoothing_ratio) ** 3
-    return max(32, 8 * math.ceil(1.5 * sites / 8.0))
+    return max(32, 8 * math.ceil(sites / 8.0))
 
 
 def check_list_capacity(list_capacity) -> int:

@@ -87,7 +87,7 @@ class Simulation:
             CUDA and h on the CPU.
         list_capacity: neighbours the density pass lists per particle for the force pass
             (4 bytes each); a particle with more is searched for again. 0 lists none. Default:
-            :func:`default_list_capacity` of the scene's smoothing ratio (56 at h = 2 spacings).
+            :func:`default_list_capacity` of the scene's smoothing ratio (40 at h = 2 spacings).
         strict: refuse a fixed time step above the stability bound instead of warning
             (default: the scene's ``[simulation].strict``). A run option: the scene, and so a
             checkpoint's fingerprint, is the same either way.
