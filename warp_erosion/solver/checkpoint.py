@@ -36,7 +36,9 @@ def _carried(sim) -> dict[str, np.ndarray]:
 
 def state_digest(sim) -> str:
     """SHA-256 (hex) of every persistent particle field (and carried array) and the time loop's
-    counters: equal digests mean the same state, bit for bit."""
+    counters: equal digests mean the same state, bit for bit. A field the scene allocates empty
+    is hashed as its host copy, every particle's ``Field.absent`` value, so the digest does not
+    depend on which fields a scene allocates (the recorded digests held through the change)."""
     h = hashlib.sha256()
     state = sim.state.numpy(ARRAYS) | _carried(sim)
     for name in sorted(state):
