@@ -87,7 +87,7 @@ class Simulation:
             CUDA and h on the CPU.
         list_capacity: neighbours the density pass lists per particle for the force pass
             (4 bytes each); a particle with more is searched for again. 0 lists none. Default:
-            :func:`default_list_capacity` of the scene's smoothing ratio (56 at h = 2 spacings).
+            :func:`default_list_capacity` of the scene's smoothing ratio (40 at h = 2 spacings).
         strict: refuse a fixed time step above the stability bound instead of warning
             (default: the scene's ``[simulation].strict``). A run option: the scene, and so a
             checkpoint's fingerprint, is the same either way.
@@ -493,7 +493,7 @@ class Simulation:
     def sample_spacing(self) -> np.ndarray:
         """Spacing [m] of each particle's lattice: the fluid spacing, or its solid's."""
         spacing = np.full(self.particle_count, self.config.fluid.spacing, np.float32)
-        object_id = self.state.object_id.numpy()
+        object_id = self.state.numpy(("object_id",))["object_id"]
         for k, obj in enumerate(self.scene.solids):
             spacing[object_id == k] = obj.config.spacing or self.config.fluid.spacing
         return spacing
