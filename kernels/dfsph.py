@@ -34,6 +34,9 @@ pushes) and the stiffness ``κ_i = ω_J s_i α_i / Δt²`` (2017 eqs. 12, 15, re
 :func:`update_kernel` applies ``v_i -= Δt Σ_j V_j (κ_i + κ_j) ∇W_ij`` (fluid neighbours and their
 wall images, eq. 13) and ``v_i -= Δt Σ_b V_b κ_i ∇W_ib`` (solid samples: the pressure mirrored
 onto the boundary, Akinci 2012 as in the paper's §4.3). κ has units m²/s²; p = ρ0 κ.
+From a solve's second Jacobi step on, the update weights its step by Chebyshev's ω_k (Wang
+2015, eq. 12): ``v^(k+1) = v^(k−1) + ω_k (v̂^(k+1) − v^(k−1))``, v̂ the plain step, Σκ alike
+(``Solve.chebyshev``, advanced by dfsph_step.check_kernel; passes/dfsph.py's CHEBYSHEV_RADIUS).
 
 **Kernels.** One kernel for ρ, α and every ∇W, the cubic B-spline (smoothing.w_cubic), as
 Bender & Koschier and SPlisHSPlasH use: the solve's prediction θ_i + Δt Σ_j V_j (v_i − v_j)·∇W_ij
@@ -153,6 +156,16 @@ class Solve:
     wall_margin: float
     """The position update's wall inset [m] (passes/dfsph.py's WALL_MARGIN × spacing), which the
     density solve's own-image prediction projects onto (kernels/dfsph_wall.py)."""
+    previous_velocity: wp.array(dtype=wp.vec3)
+    """v_i before the last update (the Chebyshev step's v^(k−1))."""
+    previous_kappa_sum: wp.array(dtype=float)
+    """Σκ_i before the last update."""
+    chebyshev: wp.array(dtype=float)
+    """[0]: ω_k of the next update (1: a plain relaxed Jacobi step), set by the warm start and
+    advanced by dfsph_step.check_kernel."""
+    chebyshev_radius: float
+    """ρ of the Chebyshev semi-iteration (0: plain relaxed Jacobi; passes/dfsph.py's
+    CHEBYSHEV_RADIUS)."""
 
 
 @wp.struct
@@ -590,7 +603,9 @@ def packed_kappa(packed: Packed, j: int) -> float:
 @functools.cache
 def update_kernel(walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
     """``v_i -= Δt Σ_j V_j (κ_i + κ_j) ∇W_ij`` over the listed neighbours and their images
-    (κ_j read from ``packed.terms``, see :func:`packed_kappa`); ``kappa_sum += κ_i``.
+    (κ_j read from ``packed.terms``, see :func:`packed_kappa`); ``kappa_sum += κ_i``. Where
+    ``solve.chebyshev[0]`` ω ≠ 1 both are then extrapolated from their values before the last
+    update, ``y ← y_prev + ω (y − y_prev)``, and every update keeps its inputs as the next's y_prev.
     ``periodic``: as :func:`density_factor_kernel`'s."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
@@ -617,7 +632,16 @@ def update_kernel(walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_P
         else:
             push = wp.static(searched)(grid, q.x, q.h, packed, q, push)
         v = q.v - dt * push
+        applied = solve.kappa_sum[k] + q.kappa
+        omega = solve.chebyshev[0]
+        if omega != 1.0:  # v^(k+1) = v^(k−1) + ω (v̂^(k+1) − v^(k−1)), Σκ alike
+            v_before = solve.previous_velocity[k]
+            sum_before = solve.previous_kappa_sum[k]
+            v = v_before + omega * (v - v_before)
+            applied = sum_before + omega * (applied - sum_before)
+        solve.previous_velocity[k] = q.v
+        solve.previous_kappa_sum[k] = solve.kappa_sum[k]
         packed.motion[k] = wp.vec4(v[0], v[1], v[2], m4[3])
-        solve.kappa_sum[k] = solve.kappa_sum[k] + q.kappa
+        solve.kappa_sum[k] = applied
 
     return dfsph_update

@@ -86,6 +86,8 @@ def warm_start(grid: CellGrid, packed: Packed, previous: wp.array(dtype=float), 
         if not wp.isfinite(kappa):
             kappa = 0.0
     solve.kappa_sum[k] = 0.0
+    if k == 0:
+        solve.chebyshev[0] = 1.0
     t = packed.terms[k]
     packed.terms[k] = wp.vec2(kappa, t[1])
 
@@ -161,6 +163,15 @@ def check_kernel(mode: int):
         if not converged and iterations < max_iterations:
             solve.predictions[mode] = predictions
             solve.condition[0] = 1
+            # ω of the next update, the solve's Jacobi step number ``predictions`` (the warm
+            # start's update came first; Wang 2015 eq. 12): 1, then 2/(2 − ρ²), 4/(4 − ρ² ω).
+            rho2 = solve.chebyshev_radius * solve.chebyshev_radius
+            omega = float(1.0)
+            if predictions == 2:
+                omega = 2.0 / (2.0 - rho2)
+            elif predictions > 2:
+                omega = 4.0 / (4.0 - rho2 * solve.chebyshev[0])
+            solve.chebyshev[0] = omega
             return
         solve.predictions[mode] = 0
         solve.condition[0] = 0

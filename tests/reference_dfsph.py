@@ -22,7 +22,9 @@ predict s, test mean(s) over the fluid particles with at least the minimum suppo
 max(s) over all of F ≤ 10 tol, or iterations ≥ cap, else
 κ_i = ω s_i α_i/Δt² (ω the relaxation) and
 v_i −= Δt [Σ_{j∈F} V_j (κ_i + κ_j) ∇W_ij + Σ_{b∈S} V_b κ_i ∇W_ib]. The applied κ summed is the
-next warm start (the density solve's as p = ρ0 κ).
+next warm start (the density solve's as p = ρ0 κ). With a Chebyshev radius ρ > 0 the k-th of
+these steps (k ≥ 2) is weighted: v^(k) ← v^(k−2) + ω_k (v^(k) − v^(k−2)), the applied sum alike,
+v^(k−2) the velocity before the previous step (k = 1: after the warm start), ω_2 = 2/(2 − ρ²), ω_(k+1) = 4/(4 − ρ² ω_k) (Wang 2015).
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ def dfsph_step(
     cap_density: int,
     cap_divergence: int,
     relaxation: float = 1.0,
+    chebyshev: float = 0.0,
     box=None,
     closed: bool = False,
 ) -> dict:
@@ -156,17 +159,23 @@ def dfsph_step(
         s = source_of(vel)
         kappa = np.where(fluid & (s > 0), WARM_START * previous, 0.0)
         applied = kappa.copy()
+        v_prev, applied_prev = vel, applied  # the iterate before the last step
         vel = push(vel, kappa)
-        iterations = 0
+        iterations, omega = 0, 1.0
         while True:
             s = np.where(fluid, source_of(vel), 0.0)
             mean = s[full].sum() / n_full
             if (mean <= tol and s.max() <= MAX_ERROR_FACTOR * tol) or iterations >= cap:
                 return vel, applied, iterations, mean
             kappa = relaxation * s * alpha / dt**2
-            vel = push(vel, kappa)
-            applied += kappa
+            v_step, applied_step = push(vel, kappa), applied + kappa
             iterations += 1
+            if iterations >= 2:
+                omega = 2.0 / (2.0 - chebyshev**2) if iterations == 2 else 4.0 / (4.0 - chebyshev**2 * omega)
+                v_step = v_prev + omega * (v_step - v_prev)
+                applied_step = applied_prev + omega * (applied_step - applied_prev)
+            v_prev, applied_prev = vel, applied
+            vel, applied = v_step, applied_step
 
     v, k_div, it_div, res_div = solve(
         v,

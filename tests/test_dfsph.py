@@ -11,7 +11,7 @@ import warp as wp
 
 from warp_erosion.config import SceneError, load_scene_config
 from warp_erosion.model import FLUID, SOLID, ParticleSet
-from warp_erosion.passes.dfsph import jacobi_eigenvalue, jacobi_relaxation, read_stats
+from warp_erosion.passes.dfsph import CHEBYSHEV_RADIUS, jacobi_eigenvalue, jacobi_relaxation, read_stats
 from warp_erosion.scene import Scene
 from warp_erosion.solver import Simulation
 
@@ -93,6 +93,7 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int, box=No
             cap_density=fl.max_density_iterations,
             cap_divergence=fl.max_divergence_iterations,
             relaxation=jacobi_relaxation(fl.smoothing_ratio),
+            chebyshev=CHEBYSHEV_RADIUS,
             box=box,
             closed=closed,
         )
@@ -476,7 +477,31 @@ def test_jacobi_eigenvalue_matches_the_assembled_lattice_matrix(ratio):
     sym = a / np.sqrt(np.outer(diag, diag))  # α A is similar to this symmetric matrix
     lam = np.linalg.eigvalsh(sym).max()
     assert jacobi_eigenvalue(ratio) == pytest.approx(lam, rel=0.02)
-    assert jacobi_relaxation(ratio) * lam < 2.0  # Jacobi converges on every lattice mode
+    omega_j = jacobi_relaxation(ratio)
+    assert omega_j * lam < 2.0  # Jacobi converges on every lattice mode
+    # The Chebyshev weights converge on α A's eigenvalues up to (1 + ρ)/ω_J: above λ_max, with
+    # 10% to spare for a flow's disorder; and on this (linear, unclamped) system they reduce a
+    # random residual faster than the plain relaxed steps do, over a solve's typical length.
+    assert (1.0 + CHEBYSHEV_RADIUS) / omega_j > 1.1 * lam
+    scaled = a / diag[:, None]  # α A
+    rhs = np.random.default_rng(5).normal(size=count)
+
+    def residual(rho: float, steps: int) -> float:
+        k = k_prev = np.zeros(count)
+        omega = 1.0
+        for step in range(1, steps + 1):
+            k_hat = k + omega_j * (rhs - scaled @ k)
+            if step >= 2:
+                omega = 2.0 / (2.0 - rho**2) if step == 2 else 4.0 / (4.0 - rho**2 * omega)
+                k_hat = k_prev + omega * (k_hat - k_prev)
+            k_prev, k = k, k_hat
+        return float(np.linalg.norm(rhs - scaled @ k))
+
+    for steps in (3, 6, 12):
+        assert residual(CHEBYSHEV_RADIUS, steps) < residual(0.0, steps)
+    # No mode grows (one above (1 + ρ)/ω_J would by 200 steps); the lattice's null modes (uniform
+    # and checkerboard κ, which push nothing) keep part of the residual.
+    assert residual(CHEBYSHEV_RADIUS, 200) <= residual(CHEBYSHEV_RADIUS, 12)
 
 
 def test_every_dfsph_stability_case_name_has_its_wcsph_case():

@@ -27,7 +27,7 @@ FLOW_FRAMES = 6
 first graph capture)."""
 
 TIGHT_DENSITY_ERROR = 3e-4
-"""A second DFSPH run at this ``[fluid].density_error`` (the default is 1e-3), with its own
+"""A second DFSPH run at this ``[fluid].density_error`` (the default is 8.5e-4), with its own
 matched WCSPH: WCSPH's cost grows as c ∝ 1/√error, DFSPH's with its iterations."""
 
 

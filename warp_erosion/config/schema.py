@@ -243,10 +243,13 @@ class FluidConfig:
         "`eos`, `sound_speed`, `stiffness` and `artificial_viscosity` then unused).",
     )
     density_error: float = param(
-        0.001,
+        0.00085,
         'DFSPH (`solver = "dfsph"`): the constant-density solve iterates until the average '
-        "predicted compression mean(max(ρ*/ρ0 - 1, 0)) is at most this (0.001: 0.1%) and no "
-        "particle's is above 10 times this.",
+        "predicted compression mean(max(ρ*/ρ0 - 1, 0)) is at most this and no particle's is "
+        "above 10 times this. The default, 0.085%, keeps the realised average density error "
+        "below 0.1%: the solve's mean is a first-order prediction over every particle with a "
+        "full neighbourhood, near-surface ones at zero compression included, and on the "
+        "hydrostatic column the realised mean below them read 11% above it (docs/accuracy.md).",
         "",
         gt=0,
         le=0.5,

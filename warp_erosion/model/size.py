@@ -77,7 +77,7 @@ def option_bytes_per_particle(config: SceneConfig) -> int:
     solid samples' normal and depth for the no-slip friction (a vec4, with solids), and the
     conditional scratch fields (``Field.needed_for``): the XSPH velocity (a vec3, XSPH > 0) and
     a' kept apart from a (a vec3, with surface tension or the DFSPH solver); and the DFSPH
-    solve's own arrays, 1,376 B at h = 2 spacings, most of it its per-pair coefficients."""
+    solve's own arrays, 1,392 B at h = 2 spacings, most of it its per-pair coefficients."""
     fluid = config.fluid
     extra = 36 if fluid.gradient_correction != "none" else 0
     if fluid.surface_tension > 0.0 and fluid.surface_tension_model == "akinci2013":
@@ -91,9 +91,10 @@ def option_bytes_per_particle(config: SceneConfig) -> int:
     if fluid.solver == "dfsph":
         from ..passes.workspace import default_list_capacity
 
-        # α, θ, Σκ, support, ∇ and the carried κ of the solve; two vec3 pair coefficients for
-        # each list entry (G_e, H_e: passes/dfsph.py)
-        extra += 32 + 24 * default_list_capacity(fluid.smoothing_ratio)
+        # α, θ, Σκ, support, ∇ and the carried κ of the solve, the Chebyshev step's v and Σκ
+        # before the last update; two vec3 pair coefficients for each list entry (G_e, H_e:
+        # passes/dfsph.py)
+        extra += 48 + 24 * default_list_capacity(fluid.smoothing_ratio)
     return extra
 
 

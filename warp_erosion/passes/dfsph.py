@@ -80,9 +80,23 @@ def kernel_calibration(spacing: float, h: float) -> tuple[float, int]:
     return poly6 / cubic, int(math.ceil(MIN_SUPPORT_FRACTION * neighbours))
 
 
-JACOBI_BOUND = 1.9
-"""ω λ_max of the solves' Jacobi iterations (:func:`jacobi_relaxation`): below 2, where Jacobi
-converges for every mode of the rest lattice."""
+JACOBI_BOUND = 1.6
+"""ω_J λ_max of the solves' Jacobi iterations (:func:`jacobi_relaxation`). With the Chebyshev
+weights of :data:`CHEBYSHEV_RADIUS` ρ the iteration converges for the eigenvalues of α A in
+[(1 − ρ)/ω_J, (1 + ρ)/ω_J] = [0.125, 1.125] λ_max of the rest lattice (Golub & Varga 1961: the
+semi-iteration's polynomial stays below 1 there and below (1 − ρ)/ω_J, and grows above
+(1 + ρ)/ω_J), a 12.5% margin over the lattice's λ_max for the disorder of a flow (plain Jacobi
+at 1.9 had 5%)."""
+
+CHEBYSHEV_RADIUS = 0.8
+"""ρ of the Chebyshev semi-iteration over the solves' relaxed Jacobi steps (Wang 2015, eq. 12:
+``v^(k+1) = v^(k−1) + ω_(k+1) (v̂^(k+1) − v^(k−1))``, v̂ the Jacobi step from v^k, the applied
+Σκ alike, ω_1 = 1, ω_2 = 2/(2 − ρ²), ω_(k+1) = 4/(4 − ρ² ω_k); the warm start is not a step).
+Measured (CPU, density_error 8.5e-4, against relaxed Jacobi at ω_J λ_max = 1.9): the 10⁴ dam
+break 3.33 → 2.53 density iterations a step at cfl 0.4 and 6.76 → 4.77 at 0.6; the hydrostatic
+column (tolerance 1e-3) 4.54 → 3.28 at 0.02 m and 17.9 → 12.7 at 0.01 m with max |ρ/ρ0 − 1|
+0.30% → 0.19% and 0.23% → 0.23%. ρ = 0.9 at ω_J λ_max = 1.9 (the spectrum's top at λ_max, no
+margin) took the 0.02 m column's max error to 1.2%; ρ = 0.7 saved less (3.6 and 14.3)."""
 
 
 @functools.cache
@@ -111,11 +125,11 @@ def jacobi_eigenvalue(smoothing_ratio: float, samples: int = 25) -> float:
 
 def jacobi_relaxation(smoothing_ratio: float) -> float:
     """ω of the solves (κ_i = ω s_i α_i/Δt²): ``min(1, JACOBI_BOUND / λ_max)``
-    (:func:`jacobi_eigenvalue`), 0.674 at h = 2 spacings, 0.108 at 4. Measured (CPU): at h = 4
-    spacings ω = 1 blew up by step 10 and ω = 0.5 gained 11% energy, ω = 0.16 ran stable; at
-    h = 2 spacings ω = 0.7 against 1 took the hydrostatic column's max error from 0.72% to 0.33%
-    (0.02 m) and from 1.1% to 0.29% (0.01 m), its pressure L2 error from 0.56 to 0.12 (0.02 m),
-    for 12% more time per simulated second on the dam break."""
+    (:func:`jacobi_eigenvalue`), 0.567 at h = 2 spacings, 0.091 at 4. Measured (CPU, plain
+    Jacobi before the Chebyshev weights): at h = 4 spacings ω = 1 blew up by step 10 and
+    ω = 0.5 gained 11% energy, ω = 0.16 ran stable; at h = 2 spacings ω = 0.7 against 1 took the
+    hydrostatic column's max error from 0.72% to 0.33% (0.02 m) and from 1.1% to 0.29% (0.01 m),
+    its pressure L2 error from 0.56 to 0.12 (0.02 m)."""
     return min(1.0, JACOBI_BOUND / jacobi_eigenvalue(float(smoothing_ratio)))
 
 
@@ -143,6 +157,10 @@ def _solve(ws) -> k_dfsph.Solve:
         s.relaxation = jacobi_relaxation(fl.smoothing_ratio)
         s.density_scale, s.min_support = kernel_calibration(fl.spacing, fl.smoothing_length)
         s.wall_margin = WALL_MARGIN * fl.spacing
+        s.previous_velocity = ws.scratch_array("dfsph.previous_velocity", n, wp.vec3)
+        s.previous_kappa_sum = ws.scratch_array("dfsph.previous_kappa_sum", n, float)
+        s.chebyshev = ws.scratch_array("dfsph.chebyshev", 1, float)
+        s.chebyshev_radius = CHEBYSHEV_RADIUS
         ws.scratch["dfsph.solve"] = s
     return ws.scratch["dfsph.solve"]
 
@@ -389,7 +407,8 @@ DFSPH_DIVERGENCE = PassSpec(
     "dfsph_update/predict/check",
     _enabled,
     lambda sim: (
-        f"divergence-free solve: Jacobi (ω_J = {jacobi_relaxation(sim.config.fluid.smoothing_ratio):.3g}) "
+        f"divergence-free solve: Chebyshev-weighted Jacobi (ω_J = "
+        f"{jacobi_relaxation(sim.config.fluid.smoothing_ratio):.3g}, ρ = {CHEBYSHEV_RADIUS:g}) "
         f"until mean Dρ/Dt·Δt/ρ0 ≤ {sim.config.fluid.divergence_error:g} "
         f"(≤ {sim.config.fluid.max_divergence_iterations} iterations), warm-started"
     ),
@@ -422,8 +441,9 @@ DFSPH_PRESSURE = PassSpec(
     _enabled,
     lambda sim: (
         (
-            f"constant-density solve on v* = v + a Δt: Jacobi "
-            f"(ω_J = {jacobi_relaxation(sim.config.fluid.smoothing_ratio):.3g}) until mean (ρ*/ρ0 - 1)+ ≤ "
+            f"constant-density solve on v* = v + a Δt: Chebyshev-weighted Jacobi "
+            f"(ω_J = {jacobi_relaxation(sim.config.fluid.smoothing_ratio):.3g}, ρ = {CHEBYSHEV_RADIUS:g}) "
+            f"until mean (ρ*/ρ0 - 1)+ ≤ "
             f"{sim.config.fluid.density_error:g} (≤ {sim.config.fluid.max_density_iterations} "
             f"iterations), warm-started; p = ρ0 κ"
         )
