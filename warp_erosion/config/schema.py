@@ -247,9 +247,9 @@ class FluidConfig:
         'DFSPH (`solver = "dfsph"`): the constant-density solve iterates until the average '
         "predicted compression mean(max(ρ*/ρ0 - 1, 0)) is at most this and no particle's is "
         "above 10 times this. The default, 0.085%, keeps the realised average density error "
-        "below 0.1%: the solve's mean is a first-order prediction over every particle with a "
-        "full neighbourhood, near-surface ones at zero compression included, and on the "
-        "hydrostatic column the realised mean below them read 11% above it (docs/accuracy.md).",
+        "below 0.1%: the solve's mean runs over every particle with a full neighbourhood, the "
+        "near-surface layers at little compression included, and on the hydrostatic column the "
+        "mean below them read 11% above it (docs/accuracy.md).",
         "",
         gt=0,
         le=0.5,

@@ -224,11 +224,11 @@ DFSPH_GAINS_ENERGY = {
 
 DFSPH_UNTESTED = ("few neighbours: h/spacing = 1.2",)
 """DFSPH cases left out of the tests: they end in :data:`GAINS_ENERGY` (docs/stability.md). At
-h = 1.2 spacings (6 neighbours) it is the Jacobi iteration: the solves' relaxation there is 0.95
-(passes/dfsph.py's ``jacobi_relaxation``, from the rest lattice), and the case ran stable at
-ω_J ≤ 0.7 (energy gain 0.97% at 0.7, 0.84% at 0.6) but gained 1.4% at 0.8 and 1.9% at 0.95:
-off the lattice, with so few neighbours, the iteration's largest eigenvalue exceeds the
-lattice's."""
+h = 1.2 spacings (6 neighbours) it is the Jacobi iteration: with plain relaxed Jacobi the case ran
+stable at ω_J ≤ 0.7 (energy gain 0.97% at 0.7, 0.84% at 0.6) but gained 1.4% at 0.8 and 1.9% at
+0.95: off the lattice, with so few neighbours, the iteration's largest eigenvalue exceeds the
+lattice's. With the Chebyshev weights (passes/dfsph.py: ω_J = 0.8 there, ρ = 0.8) it gains
+1.1%."""
 
 STABILITY_CASES = STABILITY_CASES + tuple(
     StabilityCase(
