@@ -36,7 +36,9 @@ wall images, eq. 13) and ``v_i -= Δt Σ_b V_b κ_i ∇W_ib`` (solid samples: th
 onto the boundary, Akinci 2012 as in the paper's §4.3). κ has units m²/s²; p = ρ0 κ.
 From a solve's second Jacobi step on, the update weights its step by Chebyshev's ω_k (Wang
 2015, eq. 12): ``v^(k+1) = v^(k−1) + ω_k (v̂^(k+1) − v^(k−1))``, v̂ the plain step, Σκ alike
-(``Solve.chebyshev``, advanced by dfsph_step.check_kernel; passes/dfsph.py's CHEBYSHEV_RADIUS).
+(``Solve.chebyshev``, advanced by dfsph_step.check_kernel; passes/dfsph.py's CHEBYSHEV_RADIUS),
+for the particles whose constraint is active in that step (κ_i > 0); the others take the plain
+step.
 
 **Kernels.** One kernel for ρ, α and every ∇W, the cubic B-spline (smoothing.w_cubic), as
 Bender & Koschier and SPlisHSPlasH use: the solve's prediction θ_i + Δt Σ_j V_j (v_i − v_j)·∇W_ij
@@ -604,8 +606,9 @@ def packed_kappa(packed: Packed, j: int) -> float:
 def update_kernel(walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
     """``v_i -= Δt Σ_j V_j (κ_i + κ_j) ∇W_ij`` over the listed neighbours and their images
     (κ_j read from ``packed.terms``, see :func:`packed_kappa`); ``kappa_sum += κ_i``. Where
-    ``solve.chebyshev[0]`` ω ≠ 1 both are then extrapolated from their values before the last
-    update, ``y ← y_prev + ω (y − y_prev)``, and every update keeps its inputs as the next's y_prev.
+    ``solve.chebyshev[0]`` ω ≠ 1 and κ_i > 0 both are then extrapolated from their values before
+    the last update, ``y ← y_prev + ω (y − y_prev)``; every update keeps its inputs as the next's
+    y_prev.
     ``periodic``: as :func:`density_factor_kernel`'s."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
@@ -634,7 +637,9 @@ def update_kernel(walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_P
         v = q.v - dt * push
         applied = solve.kappa_sum[k] + q.kappa
         omega = solve.chebyshev[0]
-        if omega != 1.0:  # v^(k+1) = v^(k−1) + ω (v̂^(k+1) − v^(k−1)), Σκ alike
+        # Only where the constraint is active (κ_i > 0): where the clamp holds s_i at 0 the
+        # momentum would carry the push past it (a squeezed block released with 2× the energy).
+        if omega != 1.0 and q.kappa > 0.0:
             v_before = solve.previous_velocity[k]
             sum_before = solve.previous_kappa_sum[k]
             v = v_before + omega * (v - v_before)

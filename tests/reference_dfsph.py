@@ -23,8 +23,9 @@ max(s) over all of F ≤ 10 tol, or iterations ≥ cap, else
 κ_i = ω s_i α_i/Δt² (ω the relaxation) and
 v_i −= Δt [Σ_{j∈F} V_j (κ_i + κ_j) ∇W_ij + Σ_{b∈S} V_b κ_i ∇W_ib]. The applied κ summed is the
 next warm start (the density solve's as p = ρ0 κ). With a Chebyshev radius ρ > 0 the k-th of
-these steps (k ≥ 2) is weighted: v^(k) ← v^(k−2) + ω_k (v^(k) − v^(k−2)), the applied sum alike,
-v^(k−2) the velocity before the previous step (k = 1: after the warm start), ω_2 = 2/(2 − ρ²), ω_(k+1) = 4/(4 − ρ² ω_k) (Wang 2015).
+these steps (k ≥ 2) is weighted where that step's κ_i > 0: v^(k) ← v^(k−2) + ω_k (v^(k) − v^(k−2)),
+the applied sum alike, v^(k−2) the velocity before the previous step (k = 1: after the warm
+start), ω_2 = 2/(2 − ρ²), ω_(k+1) = 4/(4 − ρ² ω_k) (Wang 2015).
 """
 
 from __future__ import annotations
@@ -108,7 +109,8 @@ def dfsph_step(
     closed: bool = False,
 ) -> dict:
     """One step; returns positions, velocities, density, the applied κ of both solves, the
-    iterations and the final mean residual of each solve (float64). ``box`` = (lower, period):
+    iterations and the final mean residual of each solve, and whether each stopped at the cap
+    unconverged (``capped``; density first, as ``iterations``) (float64). ``box`` = (lower, period):
     a box periodic along the axes of non-zero period (positions wrapped into it, pairs by the
     minimum image). ``closed``: the density solve targets max(1, mean θ over the fluid) (a box
     periodic along every axis, which the fluid fills)."""
@@ -155,6 +157,8 @@ def dfsph_step(
         out = vel - dt * np.einsum("ij,ijk->ik", coef, grad)
         return np.where(fluid[:, None], out, vel)
 
+    converged_solves: list[bool] = []  # the divergence solve's, then the density solve's
+
     def solve(vel, source_of, previous, tol, cap):
         s = source_of(vel)
         kappa = np.where(fluid & (s > 0), WARM_START * previous, 0.0)
@@ -165,15 +169,20 @@ def dfsph_step(
         while True:
             s = np.where(fluid, source_of(vel), 0.0)
             mean = s[full].sum() / n_full
-            if (mean <= tol and s.max() <= MAX_ERROR_FACTOR * tol) or iterations >= cap:
+            converged = mean <= tol and s.max() <= MAX_ERROR_FACTOR * tol
+            if converged or iterations >= cap:
+                converged_solves.append(converged)
                 return vel, applied, iterations, mean
             kappa = relaxation * s * alpha / dt**2
             v_step, applied_step = push(vel, kappa), applied + kappa
             iterations += 1
             if iterations >= 2:
                 omega = 2.0 / (2.0 - chebyshev**2) if iterations == 2 else 4.0 / (4.0 - chebyshev**2 * omega)
-                v_step = v_prev + omega * (v_step - v_prev)
-                applied_step = applied_prev + omega * (applied_step - applied_prev)
+                active = fluid & (kappa > 0)
+                v_step = np.where(active[:, None], v_prev + omega * (v_step - v_prev), v_step)
+                applied_step = np.where(
+                    active, applied_prev + omega * (applied_step - applied_prev), applied_step
+                )
             v_prev, applied_prev = vel, applied
             vel, applied = v_step, applied_step
 
@@ -209,4 +218,5 @@ def dfsph_step(
         "kappa_divergence": np.where(fluid, k_div, 0.0),
         "iterations": (it_den, it_div),
         "residuals": (res_den, res_div),
+        "capped": (not converged_solves[1], not converged_solves[0]),
     }

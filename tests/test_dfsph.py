@@ -73,7 +73,7 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int, box=No
     x, v = particles.positions, particles.velocities
     k_den = np.zeros(len(x))
     k_div = np.zeros(len(x))
-    out, iterations = None, []
+    out, iterations, capped = None, [], []
     for _ in range(steps):
         out = ref.dfsph_step(
             x,
@@ -104,6 +104,8 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int, box=No
             out["kappa_divergence"],
         )
         iterations.append(out["iterations"])
+        capped.append(out["capped"])
+    out["capped_steps"] = np.array(capped)
     return out, np.array(iterations)
 
 
@@ -154,7 +156,7 @@ def test_dfsph_steps_match_the_float64_reference(device, iterations, lists):
         if iterations == 3:  # the same iterations, step by step, up to the cap (never past it)
             assert stats[name]["max_iterations"] == done.max() <= 3
             assert stats[name]["iterations"] * steps == done.sum()
-            assert stats[name]["capped"] == np.count_nonzero(done == 3)
+            assert stats[name]["capped"] == np.count_nonzero(expected["capped_steps"][:, m])
         else:
             assert stats[name]["capped"] == 0
             assert stats[name]["max_iterations"] == pytest.approx(done.max(), abs=1)
@@ -211,6 +213,53 @@ def test_solve_residual_converges_below_tolerance(device):
         assert stats[name]["max_residual"] <= 1e-3
         assert stats[name]["max_source"] <= 10 * 1e-3  # no single particle far above it
     assert stats["density"]["max_iterations"] >= 1  # the squeeze needed the solve
+
+
+def test_chebyshev_weights_cut_the_iterations_of_a_column_at_rest(device, monkeypatch):
+    """A hydrostatic column (the study's, 0.02 m, 0.2 m tall) for 40 steps with the Chebyshev
+    weights (passes/dfsph.py's CHEBYSHEV_RADIUS) and without (ρ = 0: plain relaxed Jacobi): the
+    same tolerance in at least 20% fewer density iterations (measured: 110 against 174)."""
+    import warp_erosion.passes.dfsph as passes_dfsph
+    from warp_erosion.study.scenes import hydrostatic_scene, study_simulation
+
+    totals = {}
+    for rho in (0.0, CHEBYSHEV_RADIUS):
+        monkeypatch.setattr(passes_dfsph, "CHEBYSHEV_RADIUS", rho)
+        sim = study_simulation(hydrostatic_scene(0.02, solver="dfsph", height=0.2), device)
+        sim.use_graph = False
+        total = 0.0
+        while sim.step_count < 40:
+            sim.advance_frame()
+            s = sim.solver_stats["density"]
+            assert s["capped"] == 0 and s["max_residual"] <= sim.config.fluid.density_error
+            total += s["iterations"] * s["steps"]
+        totals[rho] = total / sim.step_count
+    assert totals[CHEBYSHEV_RADIUS] < 0.8 * totals[0.0]
+
+
+def test_chebyshev_weights_do_not_push_past_the_clamp(device, monkeypatch):
+    """A block squeezed by 10% and released: its kinetic energy after five steps with the
+    Chebyshev weights stays within 10% of plain relaxed Jacobi's (weighting the particles whose
+    source is clamped to 0 too carried the push past the clamp: 2.2× the energy)."""
+    import warp_erosion.passes.dfsph as passes_dfsph
+
+    rng = np.random.default_rng(3)
+    axis = np.arange(6) * SPACING * 0.9
+    x = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3) + 0.001 * rng.normal(
+        size=(216, 3)
+    )
+    n = len(x)
+    energy = {}
+    for rho in (0.0, CHEBYSHEV_RADIUS):
+        monkeypatch.setattr(passes_dfsph, "CHEBYSHEV_RADIUS", rho)
+        particles = ParticleSet(x, np.zeros((n, 3)), np.full(n, 1000.0 * SPACING**3), np.full(n, FLUID))
+        sim = _simulation(device, particles, density_error=1e-4, divergence_error=1e-4)
+        for _ in range(5):
+            sim.step()
+        v = sim.state.velocities.numpy().astype(np.float64)
+        energy[rho] = 0.5 * float((v * v).sum())
+    assert energy[0.0] > 0.0
+    assert abs(energy[CHEBYSHEV_RADIUS] / energy[0.0] - 1.0) < 0.1
 
 
 def test_dfsph_plan_runs_its_passes_and_skips_wcsph(device):

@@ -91,12 +91,17 @@ at 1.9 had 5%)."""
 CHEBYSHEV_RADIUS = 0.8
 """ρ of the Chebyshev semi-iteration over the solves' relaxed Jacobi steps (Wang 2015, eq. 12:
 ``v^(k+1) = v^(k−1) + ω_(k+1) (v̂^(k+1) − v^(k−1))``, v̂ the Jacobi step from v^k, the applied
-Σκ alike, ω_1 = 1, ω_2 = 2/(2 − ρ²), ω_(k+1) = 4/(4 − ρ² ω_k); the warm start is not a step).
-Measured (CPU, density_error 8.5e-4, against relaxed Jacobi at ω_J λ_max = 1.9): the 10⁴ dam
-break 3.33 → 2.53 density iterations a step at cfl 0.4 and 6.76 → 4.77 at 0.6; the hydrostatic
-column (tolerance 1e-3) 4.54 → 3.28 at 0.02 m and 17.9 → 12.7 at 0.01 m with max |ρ/ρ0 − 1|
-0.30% → 0.19% and 0.23% → 0.23%. ρ = 0.9 at ω_J λ_max = 1.9 (the spectrum's top at λ_max, no
-margin) took the 0.02 m column's max error to 1.2%; ρ = 0.7 saved less (3.6 and 14.3)."""
+Σκ alike, ω_1 = 1, ω_2 = 2/(2 − ρ²), ω_(k+1) = 4/(4 − ρ² ω_k); the warm start is not a step),
+applied to the particles whose constraint is active in that step (κ_i > 0): only there is the
+clamped problem linear. Weighting every particle released a block squeezed by 10% with 2.2× the
+kinetic energy of plain Jacobi (the momentum carried the push past the clamp); active only,
+1.05×. Measured (CPU, against relaxed Jacobi at ω_J λ_max = 1.9, every particle weighted): the
+10⁴ dam break 3.33 → 2.53 density iterations a step at cfl 0.4 and 6.76 → 4.77 at 0.6
+(density_error 8.5e-4); the hydrostatic column (1e-3) 4.54 → 3.28 at 0.02 m and 17.9 → 12.7 at
+0.01 m, max |ρ/ρ0 − 1| 0.30% → 0.19% and 0.23% → 0.23%. Active only (8.5e-4): the dam break
+2.66 (2.53 weighting all), 6.53 at density_error 3e-4 (6.19), the column 3.90 and 15.0 (3.79,
+14.9). ρ = 0.9 at ω_J λ_max = 1.9 (the interval's top at λ_max, no margin) took the 0.02 m
+column's max error to 1.2%; ρ = 0.7 saved less (3.6 and 14.3)."""
 
 
 @functools.cache
