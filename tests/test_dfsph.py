@@ -11,7 +11,7 @@ import warp as wp
 
 from warp_erosion.config import SceneError, load_scene_config
 from warp_erosion.model import FLUID, SOLID, ParticleSet
-from warp_erosion.passes.dfsph import jacobi_eigenvalue, jacobi_relaxation, read_stats
+from warp_erosion.passes.dfsph import CHEBYSHEV_RADIUS, jacobi_eigenvalue, jacobi_relaxation, read_stats
 from warp_erosion.scene import Scene
 from warp_erosion.solver import Simulation
 
@@ -73,7 +73,7 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int, box=No
     x, v = particles.positions, particles.velocities
     k_den = np.zeros(len(x))
     k_div = np.zeros(len(x))
-    out, iterations = None, []
+    out, iterations, capped = None, [], []
     for _ in range(steps):
         out = ref.dfsph_step(
             x,
@@ -93,6 +93,7 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int, box=No
             cap_density=fl.max_density_iterations,
             cap_divergence=fl.max_divergence_iterations,
             relaxation=jacobi_relaxation(fl.smoothing_ratio),
+            chebyshev=CHEBYSHEV_RADIUS,
             box=box,
             closed=closed,
         )
@@ -103,6 +104,8 @@ def _reference_steps(sim: Simulation, particles: ParticleSet, steps: int, box=No
             out["kappa_divergence"],
         )
         iterations.append(out["iterations"])
+        capped.append(out["capped"])
+    out["capped_steps"] = np.array(capped)
     return out, np.array(iterations)
 
 
@@ -153,7 +156,7 @@ def test_dfsph_steps_match_the_float64_reference(device, iterations, lists):
         if iterations == 3:  # the same iterations, step by step, up to the cap (never past it)
             assert stats[name]["max_iterations"] == done.max() <= 3
             assert stats[name]["iterations"] * steps == done.sum()
-            assert stats[name]["capped"] == np.count_nonzero(done == 3)
+            assert stats[name]["capped"] == np.count_nonzero(expected["capped_steps"][:, m])
         else:
             assert stats[name]["capped"] == 0
             assert stats[name]["max_iterations"] == pytest.approx(done.max(), abs=1)
@@ -210,6 +213,53 @@ def test_solve_residual_converges_below_tolerance(device):
         assert stats[name]["max_residual"] <= 1e-3
         assert stats[name]["max_source"] <= 10 * 1e-3  # no single particle far above it
     assert stats["density"]["max_iterations"] >= 1  # the squeeze needed the solve
+
+
+def test_chebyshev_weights_cut_the_iterations_of_a_column_at_rest(device, monkeypatch):
+    """A hydrostatic column (the study's, 0.02 m, 0.2 m tall) for 40 steps with the Chebyshev
+    weights (passes/dfsph.py's CHEBYSHEV_RADIUS) and without (ρ = 0: plain relaxed Jacobi): the
+    same tolerance in at least 20% fewer density iterations (measured: 110 against 174)."""
+    import warp_erosion.passes.dfsph as passes_dfsph
+    from warp_erosion.study.scenes import hydrostatic_scene, study_simulation
+
+    totals = {}
+    for rho in (0.0, CHEBYSHEV_RADIUS):
+        monkeypatch.setattr(passes_dfsph, "CHEBYSHEV_RADIUS", rho)
+        sim = study_simulation(hydrostatic_scene(0.02, solver="dfsph", height=0.2), device)
+        sim.use_graph = False
+        total = 0.0
+        while sim.step_count < 40:
+            sim.advance_frame()
+            s = sim.solver_stats["density"]
+            assert s["capped"] == 0 and s["max_residual"] <= sim.config.fluid.density_error
+            total += s["iterations"] * s["steps"]
+        totals[rho] = total / sim.step_count
+    assert totals[CHEBYSHEV_RADIUS] < 0.8 * totals[0.0]
+
+
+def test_chebyshev_weights_do_not_push_past_the_clamp(device, monkeypatch):
+    """A block squeezed by 10% and released: its kinetic energy after five steps with the
+    Chebyshev weights stays within 10% of plain relaxed Jacobi's (weighting the particles whose
+    source is clamped to 0 too carried the push past the clamp: 2.2× the energy)."""
+    import warp_erosion.passes.dfsph as passes_dfsph
+
+    rng = np.random.default_rng(3)
+    axis = np.arange(6) * SPACING * 0.9
+    x = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3) + 0.001 * rng.normal(
+        size=(216, 3)
+    )
+    n = len(x)
+    energy = {}
+    for rho in (0.0, CHEBYSHEV_RADIUS):
+        monkeypatch.setattr(passes_dfsph, "CHEBYSHEV_RADIUS", rho)
+        particles = ParticleSet(x, np.zeros((n, 3)), np.full(n, 1000.0 * SPACING**3), np.full(n, FLUID))
+        sim = _simulation(device, particles, density_error=1e-4, divergence_error=1e-4)
+        for _ in range(5):
+            sim.step()
+        v = sim.state.velocities.numpy().astype(np.float64)
+        energy[rho] = 0.5 * float((v * v).sum())
+    assert energy[0.0] > 0.0
+    assert abs(energy[CHEBYSHEV_RADIUS] / energy[0.0] - 1.0) < 0.1
 
 
 def test_dfsph_plan_runs_its_passes_and_skips_wcsph(device):
@@ -476,7 +526,31 @@ def test_jacobi_eigenvalue_matches_the_assembled_lattice_matrix(ratio):
     sym = a / np.sqrt(np.outer(diag, diag))  # α A is similar to this symmetric matrix
     lam = np.linalg.eigvalsh(sym).max()
     assert jacobi_eigenvalue(ratio) == pytest.approx(lam, rel=0.02)
-    assert jacobi_relaxation(ratio) * lam < 2.0  # Jacobi converges on every lattice mode
+    omega_j = jacobi_relaxation(ratio)
+    assert omega_j * lam < 2.0  # Jacobi converges on every lattice mode
+    # The Chebyshev weights converge on α A's eigenvalues up to (1 + ρ)/ω_J: above λ_max, with
+    # 10% to spare for a flow's disorder; and on this (linear, unclamped) system they reduce a
+    # random residual faster than the plain relaxed steps do, over a solve's typical length.
+    assert (1.0 + CHEBYSHEV_RADIUS) / omega_j > 1.1 * lam
+    scaled = a / diag[:, None]  # α A
+    rhs = np.random.default_rng(5).normal(size=count)
+
+    def residual(rho: float, steps: int) -> float:
+        k = k_prev = np.zeros(count)
+        omega = 1.0
+        for step in range(1, steps + 1):
+            k_hat = k + omega_j * (rhs - scaled @ k)
+            if step >= 2:
+                omega = 2.0 / (2.0 - rho**2) if step == 2 else 4.0 / (4.0 - rho**2 * omega)
+                k_hat = k_prev + omega * (k_hat - k_prev)
+            k_prev, k = k, k_hat
+        return float(np.linalg.norm(rhs - scaled @ k))
+
+    for steps in (3, 6, 12):
+        assert residual(CHEBYSHEV_RADIUS, steps) < residual(0.0, steps)
+    # No mode grows (one above (1 + ρ)/ω_J would by 200 steps); the lattice's null modes (uniform
+    # and checkerboard κ, which push nothing) keep part of the residual.
+    assert residual(CHEBYSHEV_RADIUS, 200) <= residual(CHEBYSHEV_RADIUS, 12)
 
 
 def test_every_dfsph_stability_case_name_has_its_wcsph_case():
