@@ -20,11 +20,11 @@ maxima in shared memory and adds one atomic per quantity. One atomic per particl
 address serialised: 51 µs at 62,500 particles and 118 µs at 10⁶ on an H100."""
 
 
-def check_block_dim(device: wp.Device) -> int:
-    """Block size of :func:`check_fluid_state` on ``device``: :data:`CHECK_BLOCK` on CUDA; 1 on
-    the CPU, where Warp runs tiled launches one thread per block unless
-    ``wp.config.enable_cpu_blocks`` is set, and a larger request would be cut to 1."""
-    return CHECK_BLOCK if device.is_cuda else 1
+def check_block_dim(cuda: bool) -> int:
+    """Block size of :func:`check_fluid_state`: :data:`CHECK_BLOCK` for CUDA (``cuda``, the
+    workspace's ``cuda_variants``); 1 for the CPU, where Warp runs tiled launches one thread per
+    block unless ``wp.config.enable_cpu_blocks`` is set, and a larger request would be cut to 1."""
+    return CHECK_BLOCK if cuda else 1
 
 
 @wp.kernel

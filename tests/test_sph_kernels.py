@@ -257,7 +257,9 @@ def test_wall_ghosts_match_method_of_images(device, split_walls):
     m = rng.uniform(0.5, 1.5, 400) * 1e-3
     v = rng.normal(0.0, 1.0, (400, 3))
     p = Particles(x, H, device, mass=m, velocities=v)
-    rho, pressure = p.density_pressure(rest_density=1.0, sound_speed=3.0, walls="box", split_walls=split_walls)
+    rho, pressure = p.density_pressure(
+        rest_density=1.0, sound_speed=3.0, walls="box", split_walls=split_walls
+    )
     images = _images(x, (0, 0, 0), (1, 1, 1))
     all_x = np.concatenate(images)
     all_m = np.tile(m, 27)
@@ -287,7 +289,7 @@ def test_stability_check_kernel_matches_numpy(device, count):
         v[count - 1] = 1e6  # the fastest, in the last (partial) block
         phase[[1, 2, 3, count - 1]] = 0
         v[phase == 1] *= 1e3  # solids never count
-    block = k_diagnostics.check_block_dim(wp.get_device(device))
+    block = k_diagnostics.check_block_dim(wp.get_device(device).is_cuda)
     extremes = wp.zeros(2, dtype=float, device=device)
     bad = wp.zeros(1, dtype=wp.int32, device=device)
     from warp_erosion.kernels.fields import State

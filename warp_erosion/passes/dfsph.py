@@ -138,6 +138,11 @@ def jacobi_relaxation(smoothing_ratio: float) -> float:
     return min(1.0, JACOBI_BOUND / jacobi_eigenvalue(float(smoothing_ratio)))
 
 
+SOLVE_BLOCK = 128
+"""Threads per block of the solves' tiled prediction launches on CUDA (each block sums its
+residuals in registers and adds one atomic per quantity); 1 on the CPU."""
+
+
 def _solve(ws) -> k_dfsph.Solve:
     """The solves' scratch (slot order) and counters, made once per workspace."""
     if "dfsph.solve" not in ws.scratch:
@@ -157,7 +162,7 @@ def _solve(ws) -> k_dfsph.Solve:
         s.pair_mirror = ws.scratch_array("dfsph.pair_mirror", entries, wp.vec3)
         s.theta_sum = ws.scratch_array("dfsph.theta_sum", 2, float)
         s.closed = 1 if all(ws.features.periodic) else 0
-        s.by_row = 1 if ws.device.is_cpu else 0
+        s.by_row = 0 if ws.cuda_variants else 1
         fl = ws.config.fluid
         s.relaxation = jacobi_relaxation(fl.smoothing_ratio)
         s.density_scale, s.min_support = kernel_calibration(fl.spacing, fl.smoothing_length)
@@ -211,7 +216,7 @@ def _advect(ws) -> None:
 
 def _density(ws) -> None:
     f = ws.features
-    kernel = k_dfsph.density_factor_kernel(f.walls, wp.get_device(ws.device).is_cpu, f.periodic)
+    kernel = k_dfsph.density_factor_kernel(f.walls, ws.split_walls, f.periodic)
     dt = ws.dt if ws.stage == "step" else 0.0
     s = _solve(ws)
     s.theta_sum.zero_()
@@ -228,7 +233,7 @@ def _run_solve(
     update = k_dfsph.update_kernel(walls, periodic)
     predict = k_dfsph.predict_kernel(walls, mode, periodic)
     check = k_step.check_kernel(mode)
-    block = 128 if dev.is_cuda else 1
+    block = SOLVE_BLOCK if ws.cuda_variants else 1
     blocks = (n + block - 1) // block
     common = [ws.model, ws.grid, ws.packed, ws.dt, s]
 
@@ -274,7 +279,7 @@ def _forces(ws) -> None:
         False,
         viscosity_model=f.viscosity_model,
         periodic=f.periodic,
-        split_walls=wp.get_device(ws.device).is_cpu,
+        split_walls=ws.split_walls,
     )
     with ws.counted("dfsph_forces"):
         wp.launch(k_step.clear_kappa, ws.particle_count, [ws.packed], device=ws.device)

@@ -96,7 +96,7 @@ def _stability_check(ws) -> None:
         "stability_check",
         k_diagnostics.check_fluid_state,
         [ws.particle_count, ws.state.struct, extremes, non_finite],
-        block_dim=k_diagnostics.check_block_dim(ws.device),
+        block_dim=k_diagnostics.check_block_dim(ws.cuda_variants),
     )
     wp.copy(extremes_host, extremes)
     wp.copy(non_finite_host, non_finite)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import warp as wp
-
 from ..kernels import boundary as k_boundary
 from ..kernels import density as k_density
 from ..kernels import forces as k_forces
@@ -54,16 +52,10 @@ def _gather(ws) -> None:
     ws.launch("gather", k_density.gather_sorted_particles, [ws.grid, dt, ws.state.struct, ws.packed])
 
 
-def _split_walls(ws) -> bool:
-    """The hot loops are written twice on the CPU, near a wall and away from all (kernels'
-    ``split_walls``); once on CUDA."""
-    return wp.get_device(ws.device).is_cpu
-
-
 def _density_pressure(ws) -> None:
     f = ws.features
     kernel = k_density.density_pressure_kernel(
-        f.eos, f.clamp_negative_pressure, f.walls, f.periodic, _split_walls(ws)
+        f.eos, f.clamp_negative_pressure, f.walls, f.periodic, ws.split_walls
     )
     ws.launch("density_pressure", kernel, [ws.model, ws.grid, ws.packed, ws.state.struct])
 
@@ -91,7 +83,7 @@ def _fluid_forces(ws) -> None:
         f.no_slip,
         f.moving,
         f.periodic,
-        _split_walls(ws),
+        ws.split_walls,
         f.viscosity_model,
     )
     out, integrate_dt = accelerations_out(ws)

@@ -58,6 +58,11 @@ class Workspace:
         self.model = model
         self.features = features
         self.device = device
+        self.cuda_variants = wp.get_device(device).is_cuda
+        """Launch the passes' CUDA variants: the hot loops written once (not ``split_walls``),
+        DFSPH's pair coefficients in the lists' column layout, the tiled reductions in blocks of
+        128 and 256 threads. The device's kind; the CPU suite sets it on the CPU (with
+        ``wp.config.enable_cpu_blocks``) to run the CUDA variants (tests/test_cuda_paths_on_cpu.py)."""
         self.state = ParticleState(scene.particles, device, field_uses(features))
         n = self.state.particle_count
         self.particle_count = n
@@ -95,6 +100,12 @@ class Workspace:
         self.carried: dict[str, wp.array] = {}
         """Per-particle arrays a pass carries from step to step besides the persistent fields
         (:meth:`carried_array`): reordered with them and saved in checkpoints."""
+
+    @property
+    def split_walls(self) -> bool:
+        """The hot loops written twice, near a wall and away from all (kernels' ``split_walls``):
+        the CPU variant; once on CUDA."""
+        return not self.cuda_variants
 
     def scratch_array(self, name: str, shape, dtype, *, host: bool = False) -> wp.array:
         """A zeroed buffer kept for the workspace's life under ``name`` (pinned on the host
