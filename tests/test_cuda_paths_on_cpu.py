@@ -2,8 +2,9 @@
 
 Each test steps a small dam break (:func:`~warp_erosion.bench.solver.standard_scene` of 343
 particles: 7³, so that the tiled launches' blocks of 128 and 256 threads leave a partial last
-block) twice from the same state, once with a device choice as the CPU makes it and once as CUDA
-makes it, and compares:
+block) twice from one developed state (a checkpoint after :data:`DEVELOP_FRAMES` frames: the
+column collapsing, particles at the walls and off the lattice), once with a device choice as the
+CPU makes it and once as CUDA makes it, and compares:
 
 - ``Workspace.cuda_variants`` (the hot loops written once, not ``split_walls``; the tiled
   reductions in blocks of :data:`~warp_erosion.passes.dfsph.SOLVE_BLOCK` and
@@ -11,13 +12,16 @@ makes it, and compares:
   ``wp.config.enable_cpu_blocks`` (Warp's CPU backend otherwise runs a tiled launch one thread a
   block, whatever block_dim asks);
 - the neighbour grid's cells of h/2 (``Simulation(cell_ratio=0.5)``, CUDA's default) against h;
-- the CUDA-graph replay of a frame's steps (``Simulation.use_graph``), which needs CUDA, against
-  the plain path, with the graph emulated in Python: launches recorded with their arguments
-  packed at capture (``record_cmd``), as a graph freezes them, and replayed, ``capture_while``
-  replayed as a conditional node.
+- the CUDA-graph path's time loop (``Simulation.use_graph``: frames replayed as captured graphs)
+  against the plain one, the graphs emulated (:class:`_EmulatedGraphs`).
+
+Not run on the CPU: real CUDA graphs (capture, replay, conditional nodes) and ``fast_math`` (the
+CPU build ignores it).
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 import pytest
@@ -32,7 +36,11 @@ from warp_erosion.solver import Simulation
 COUNT = 343
 """Particles of the dam break: 2 × 128 + 87 and 256 + 87, a partial last block of both sizes."""
 
+DEVELOP_FRAMES = 3
+"""Frames (0.1 s) run from the lattice before the state the tests start from."""
+
 FRAMES = 2
+"""Frames each test's runs step from the developed state."""
 
 
 def _dam_break(device: str, solver: str, **kw) -> Simulation:
@@ -40,6 +48,21 @@ def _dam_break(device: str, solver: str, **kw) -> Simulation:
     data["fluid"]["solver"] = solver
     sim = Simulation(Scene(load_scene_config(data), device=device), device=device, **kw)
     sim.use_graph = False
+    return sim
+
+
+@functools.cache
+def _developed(device: str, solver: str) -> dict:
+    """The checkpoint of the dam break after :data:`DEVELOP_FRAMES` frames (the defaults)."""
+    sim = _dam_break(device, solver)
+    for _ in range(DEVELOP_FRAMES):
+        sim.advance_frame()
+    return sim.checkpoint()
+
+
+def _from_developed(device: str, solver: str, **kw) -> Simulation:
+    sim = _dam_break(device, solver, **kw)
+    sim.restore(_developed(device, solver))
     return sim
 
 
@@ -68,8 +91,7 @@ def _assert_same_end(a: dict, b: dict) -> None:
 
 
 def _cuda_variants(sim: Simulation) -> None:
-    """Switch ``sim``'s passes to the launches CUDA makes (after the setup stage: both runs of a
-    test start from one state)."""
+    """Switch ``sim``'s passes to the launches the other kind of device makes."""
     ws = sim.workspace
     ws.cuda_variants = not ws.cuda_variants
     if sim.features.dfsph:
@@ -97,7 +119,7 @@ def test_cuda_launch_variants_step_alike(device, solver, cpu_blocks):
     at its tolerance here, stop the solves after the same iterations."""
     runs = []
     for flip in (False, True):
-        sim = _dam_break(device, solver)
+        sim = _from_developed(device, solver)
         if flip:
             _cuda_variants(sim)
         for _ in range(FRAMES):
@@ -114,3 +136,35 @@ def test_cuda_launch_variants_step_alike(device, solver, cpu_blocks):
                 assert a[key] == b[key], (solve, key)
             for key in ("residual", "max_residual", "mean_residual"):
                 assert a[key] == pytest.approx(b[key], rel=1e-5), (solve, key)
+
+
+@pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
+def test_cells_of_half_h_step_like_cells_of_h(device, solver):
+    """CUDA's default grid (cells of h/2) finds the neighbours the CPU's (cells of h) finds, in
+    another order: the sums agree to float32 round-off. After one step from the developed state:
+    density to rtol 1e-5 (sums of ~30 positive terms, float32 ε 6e-8; measured 2.4e-7), the
+    accelerations to 10⁻³ of max |a| (the pressure terms nearly cancel, so their sums' round-off
+    is on the scale of the largest term, not of a_i; measured 1.1e-4 and 4.7e-5 of max |a|) and the
+    velocities to 1e-4 m/s (measured 9e-7 and 2.6e-6); WCSPH after a frame, the positions to 1e-6 m
+    (5e-5 of the 0.02 m spacing; measured 3e-8 after 12 steps). A neighbour missed or counted twice
+    is off by a whole term: percents of ρ and of a. Not DFSPH after a frame: its solves stop at a
+    tolerance, and a round-off difference in one residual flips an iteration (measured: velocities
+    2.6e-6 m/s apart after 1 step, 4e-3 after 5)."""
+    half, whole = (_from_developed(device, solver, cell_ratio=r) for r in (0.5, 1.0))
+    assert half.neighbours.cell_size == pytest.approx(0.5 * whole.neighbours.cell_size)
+    half.step()
+    whole.step()
+    rho_half, rho_whole = _by_id(half, "density"), _by_id(whole, "density")
+    np.testing.assert_allclose(rho_half, rho_whole, rtol=1e-5)
+    a_half, a_whole = _by_id(half, "accelerations"), _by_id(whole, "accelerations")
+    np.testing.assert_allclose(a_half, a_whole, rtol=0.0, atol=1e-3 * np.abs(a_whole).max())
+    v_half, v_whole = _by_id(half, "velocities"), _by_id(whole, "velocities")
+    np.testing.assert_allclose(v_half, v_whole, rtol=0.0, atol=1e-4)
+    assert np.abs(v_whole).max() > 0.5  # the column is collapsing
+    if solver == "dfsph":
+        return
+    half.advance_frame()
+    whole.advance_frame()
+    assert half.step_count == whole.step_count
+    x_half, x_whole = _by_id(half, "positions"), _by_id(whole, "positions")
+    np.testing.assert_allclose(x_half, x_whole, rtol=0.0, atol=1e-6)
