@@ -43,7 +43,7 @@ DEVELOP_FRAMES = 3
 FRAMES = 2
 """Frames each test's runs step from the developed state."""
 
-CASES = ("wcsph", "dfsph", "eroding")
+CASES = ("wcsph", "dfsph", "periodic", "eroding")
 
 
 ERODING = {
@@ -67,12 +67,20 @@ Akinci boundary masses, the erosion law every :attr:`Simulation.erosion_interval
 
 
 def _scene_data(case: str) -> dict:
-    """``case``: "wcsph" or "dfsph" (the dam break with that solver) or "eroding" (WCSPH)."""
+    """``case``: "wcsph" or "dfsph" (the dam break with that solver), "periodic" (DFSPH's, the
+    column filling the box across its periodic z: images in the lists, walls on x and y alone)
+    or "eroding" (WCSPH)."""
     if case == "eroding":
         return copy.deepcopy(ERODING)
     data = standard_scene(COUNT)
-    data["fluid"]["solver"] = case
+    data["fluid"]["solver"] = "wcsph" if case == "wcsph" else "dfsph"
+    if case == "periodic":
+        data["domain"]["periodic"] = ["z"]
     return data
+
+
+def _is_dfsph(case: str) -> bool:
+    return case in ("dfsph", "periodic")
 
 
 def _dam_break(device: str, case: str, **kw) -> Simulation:
@@ -161,7 +169,7 @@ def test_cuda_launch_variants_step_alike(device, case, cpu_blocks):
     assert cuda_a != cuda_b and end_a["steps"] > 0
     assert np.abs(end_a["velocities"]).max() > 0.1  # the column is falling
     _assert_same_end(end_a, end_b)
-    if case == "dfsph":
+    if _is_dfsph(case):
         for solve in ("density", "divergence"):
             a, b = stats_a[solve], stats_b[solve]
             for key in ("iterations", "max_iterations", "steps", "capped", "max_source"):
@@ -193,7 +201,7 @@ def test_cells_of_half_h_step_like_cells_of_h(device, case):
     v_half, v_whole = _by_id(half, "velocities"), _by_id(whole, "velocities")
     np.testing.assert_allclose(v_half, v_whole, rtol=0.0, atol=1e-4)
     assert np.abs(v_whole).max() > 0.5  # the column is collapsing
-    if case == "dfsph":
+    if _is_dfsph(case):
         return
     half.advance_frame()
     whole.advance_frame()
@@ -314,5 +322,5 @@ def test_graph_path_steps_like_the_plain_path(device, case, monkeypatch):
     assert replayed.launch_counts - plain.launch_counts == {}
     _assert_same_end(_end(plain), _end(replayed))
     assert plain.time == replayed.time
-    if case == "dfsph":
+    if _is_dfsph(case):
         assert plain.solver_stats == replayed.solver_stats
