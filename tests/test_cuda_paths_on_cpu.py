@@ -30,7 +30,8 @@ import warp as wp
 
 from warp_erosion.bench.solver import standard_scene
 from warp_erosion.config import load_scene_config
-from warp_erosion.passes.dfsph import _solve
+from warp_erosion.kernels.diagnostics import CHECK_BLOCK
+from warp_erosion.passes.dfsph import SOLVE_BLOCK, _solve
 from warp_erosion.scene import Scene
 from warp_erosion.solver import Simulation
 
@@ -138,11 +139,23 @@ def _cuda_variants(sim: Simulation) -> None:
         _solve(ws).by_row = 0 if ws.cuda_variants else 1
 
 
+@wp.kernel
+def _report_block_dim(out: wp.array(dtype=wp.int32)):
+    block, lane = wp.tid()
+    if block == 0 and lane == 0:
+        out[0] = wp.block_dim()
+
+
 @pytest.fixture
-def cpu_blocks(monkeypatch):
+def cpu_blocks(device, monkeypatch):
     """Tiled launches on the CPU run the block_dim they ask for (cooperative fibers), as on CUDA;
-    a launch asking for 1 still runs one thread a block."""
+    a launch asking for 1 still runs one thread a block. Checked: were the setting gone (another
+    Warp), the CUDA variants would silently run blocks of 1."""
     monkeypatch.setattr(wp.config, "enable_cpu_blocks", True)
+    for block in (1, SOLVE_BLOCK, CHECK_BLOCK):
+        seen = wp.zeros(1, dtype=wp.int32, device=device)
+        wp.launch_tiled(_report_block_dim, dim=[2], inputs=[seen], block_dim=block, device=device)
+        assert int(seen.numpy()[0]) == block
 
 
 @pytest.mark.parametrize("case", CASES)
