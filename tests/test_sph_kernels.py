@@ -257,7 +257,9 @@ def test_wall_ghosts_match_method_of_images(device, split_walls):
     m = rng.uniform(0.5, 1.5, 400) * 1e-3
     v = rng.normal(0.0, 1.0, (400, 3))
     p = Particles(x, H, device, mass=m, velocities=v)
-    rho, pressure = p.density_pressure(rest_density=1.0, sound_speed=3.0, walls="box", split_walls=split_walls)
+    rho, pressure = p.density_pressure(
+        rest_density=1.0, sound_speed=3.0, walls="box", split_walls=split_walls
+    )
     images = _images(x, (0, 0, 0), (1, 1, 1))
     all_x = np.concatenate(images)
     all_m = np.tile(m, 27)
