@@ -1,5 +1,5 @@
 """The constant-density solve's prediction of a particle's own wall images, evaluated where the
-next position update puts the particle (kernels/dfsph.py's :func:`~.dfsph.predict_kernel`).
+next position update puts the particle (kernels/dfsph_iterate.py's :func:`~.dfsph_iterate.predict_kernel`).
 
 A fluid particle within h of a wall sees its own mirror images (the wall's fluid ghosts): their
 part of θ_i is ``V_i Σ_m W(x_i − x_i^m)``, the image ``x_i^m`` at twice the wall distance d,

@@ -453,6 +453,7 @@ def test_listed_coefficients_match_the_searched_terms_at_walls(device):
     G_e, H_e as through the full pair terms on the grid (the lists hidden: capacity 0)."""
     from warp_erosion.bench.solver import standard_scene
     from warp_erosion.kernels import dfsph as k_dfsph
+    from warp_erosion.kernels import dfsph_iterate as k_iterate
     from warp_erosion.kernels.model import Packed
     from warp_erosion.passes.dfsph import _solve
 
@@ -481,7 +482,7 @@ def test_listed_coefficients_match_the_searched_terms_at_walls(device):
             packed.terms.assign(terms)
             block = 128 if ws.device.is_cuda else 1
             wp.launch_tiled(
-                k_dfsph.predict_kernel(walls, mode),
+                k_iterate.predict_kernel(walls, mode),
                 dim=[(n + block - 1) // block],
                 inputs=[ws.model, ws.grid, p, dt, solve, 0],
                 block_dim=block,
@@ -494,7 +495,7 @@ def test_listed_coefficients_match_the_searched_terms_at_walls(device):
     for p in (packed, searched):
         packed.terms.assign(terms)
         packed.motion.assign(motion)
-        wp.launch(k_dfsph.update_kernel(walls), n, [ws.model, ws.grid, p, dt, solve], device=device)
+        wp.launch(k_iterate.update_kernel(walls), n, [ws.model, ws.grid, p, dt, solve], device=device)
         dv.append(packed.motion.numpy()[:, :3] - motion[:, :3])
     assert np.abs(dv[1][near & fluid]).max() > 0
     np.testing.assert_allclose(dv[0], dv[1], atol=1e-5 * np.abs(dv[1]).max())
@@ -591,6 +592,7 @@ def test_density_solve_predicts_own_wall_images_where_the_particle_goes(device, 
     max(θ(x*) − 1, 0) of a float64 sum of its own images at x* = the wall projection of
     x + Δt v (kernels/dfsph_wall.py), which the linear prediction θ + Δt Dθ/Dt misses."""
     from warp_erosion.kernels import dfsph as k_dfsph
+    from warp_erosion.kernels import dfsph_iterate as k_iterate
     from warp_erosion.passes.dfsph import WALL_MARGIN, _solve
 
     data = copy.deepcopy(BASE)
@@ -605,7 +607,7 @@ def test_density_solve_predicts_own_wall_images_where_the_particle_goes(device, 
     solve, v = _solve(ws), np.array(velocity, float)
     ws.packed.motion.assign(np.array([[*v, FLUID]], dtype=np.float32))
     wp.launch_tiled(
-        k_dfsph.predict_kernel(ws.features.walls, k_dfsph.DENSITY),
+        k_iterate.predict_kernel(ws.features.walls, k_dfsph.DENSITY),
         dim=[1],
         inputs=[ws.model, ws.grid, ws.packed, dt, solve, 1],
         block_dim=128 if ws.device.is_cuda else 1,

@@ -1,4 +1,4 @@
-"""The passes of the divergence-free SPH solver (``[fluid] solver = "dfsph"``; kernels/dfsph.py).
+"""The passes of the divergence-free SPH solver (``[fluid] solver = "dfsph"``; kernels/dfsph.py, dfsph_iterate.py).
 
 A step: ``dfsph_advect`` (x += v Δt, walls, cells), the grid sort and gather shared with WCSPH,
 ``dfsph_density`` (ρ, α, neighbour lists), ``dfsph_divergence`` (the divergence-free solve),
@@ -20,6 +20,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels import dfsph as k_dfsph
+from ..kernels import dfsph_iterate as k_iterate
 from ..kernels import dfsph_step as k_step
 from ..kernels import forces as k_forces
 from .frame import reorder_buffers
@@ -230,8 +231,8 @@ def _run_solve(
     pass having left it), then Jacobi iterations (update, predict, check) while the device says so."""
     s, n, dev = _solve(ws), ws.particle_count, ws.device
     walls, periodic = ws.features.walls, ws.features.periodic
-    update = k_dfsph.update_kernel(walls, periodic)
-    predict = k_dfsph.predict_kernel(walls, mode, periodic)
+    update = k_iterate.update_kernel(walls, periodic)
+    predict = k_iterate.predict_kernel(walls, mode, periodic)
     check = k_step.check_kernel(mode)
     block = SOLVE_BLOCK if ws.cuda_variants else 1
     blocks = (n + block - 1) // block
