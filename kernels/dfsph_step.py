@@ -1,6 +1,6 @@
-"""The DFSPH kernels around its two solves (kernels/dfsph.py and dfsph_iterate.py have the solves' pair loops): the
-position update, the warm start and the stored stiffness, v* = v + Δt a, the write-back, and the
-one-thread convergence check between Jacobi iterations."""
+"""The DFSPH kernels around its two solves (kernels/dfsph.py and dfsph_iterate.py have the
+solves' pair loops): the position update, the warm start and the stored stiffness,
+v* = v + Δt a, the write-back, and the one-thread convergence check between Jacobi iterations."""
 
 import functools
 

@@ -128,8 +128,8 @@ def free_count(flags: wp.array(dtype=wp.int32), rank: wp.array(dtype=wp.int32)) 
 
 @functools.cache
 def place_sites_kernel(solids: bool):
-    """:data:`place_sites`, clearing the solid-only fields of the slots it fills where the
-    scene has solid samples (``solids``)."""
+    """The emission kernel (``place_sites``, below), clearing the solid-only fields of the
+    slots it fills where the scene has solid samples (``solids``)."""
 
     @wp.kernel(module="unique")
     def place_sites(
@@ -203,9 +203,9 @@ def in_sink(x: wp.vec3, kind: int, a: wp.vec3, b: wp.vec3) -> bool:
 
 @functools.cache
 def retire_kernel(solids: bool):
-    """:data:`retire_in_sinks`, clearing the solid-only fields of the slots it retires where
-    the scene has solid samples (``solids``): an eroded sample that became fluid carries its
-    object and erosion state into the sink."""
+    """The sink kernel (``retire_in_sinks``, below), clearing the solid-only fields of the
+    slots it retires where the scene has solid samples (``solids``): an eroded sample that
+    became fluid carries its object and erosion state into the sink."""
 
     @wp.kernel(module="unique")
     def retire_in_sinks(

@@ -17,6 +17,7 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..kernels.fields import SOLIDS
 from ..model.features import Features
 
 STAGE_NAMES = ("setup", "frame start", "step", "frame end", "check")
@@ -122,7 +123,7 @@ def field_uses(features: Features) -> frozenset[str]:
     allocated empty: 76 B per particle in a plain fluid-only scene."""
     uses = {"xsph"} if features.xsph else set()
     if features.solids:
-        uses.add("solids")
+        uses.add(SOLIDS)
     if not verlet_in_force_kernel(features) or not features.wcsph:
         uses.add("velocity_update")
     return frozenset(uses)
