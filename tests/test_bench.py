@@ -136,6 +136,31 @@ def test_array_bytes_counts_each_array_once_through_owned_parts():
     assert array_bytes([owner, owner.foreign]) == array_bytes([owner.foreign, owner]) == 40 + 48 + 8 + 4000
 
 
+def test_array_bytes_counts_views_of_one_buffer_once():
+    # The neighbour grid's keys, ranks and arrivals are int32 views of one byte buffer, and the
+    # frame reorder's typed views start where it does: the union of byte ranges, not their sum.
+    import warp as wp
+
+    from warp_erosion.bench.timing import array_bytes
+
+    class Views:
+        def __init__(self):
+            self.buffer = wp.zeros(120, dtype=wp.uint8, device="cpu")
+            base = self.buffer.ptr
+            self.thirds = [
+                wp.array(ptr=base + 40 * k, dtype=wp.int32, shape=10, device="cpu") for k in range(3)
+            ]
+            self.typed = wp.array(ptr=base, dtype=wp.vec3, shape=10, device="cpu")  # all 120 B
+            self.slice = self.thirds[1][2:7]  # inside the second third
+            self.apart = wp.zeros(5, dtype=wp.float32, device="cpu")
+
+    views = Views()
+    assert array_bytes([views]) == 120 + 20
+    del views.buffer, views.typed
+    views.thirds.pop(1)  # a gap: [0, 40) and [80, 120), the slice's [48, 68)
+    assert array_bytes([views]) == 40 + 20 + 40 + 20
+
+
 def test_usd_rows_measure_every_frame_layer(tmp_path):
     pytest.importorskip("pxr")
     from warp_erosion.bench.usd import bench_usd

@@ -254,10 +254,10 @@ def test_a_scene_larger_than_the_device_memory_is_refused(monkeypatch):
     monkeypatch.setattr(size, "device_memory_bytes", lambda device: 2**20)  # a 1 MiB device
     message = refusal({"fluid": {"spacing": 0.005, "block": [BOX]}})
     assert re.match(
-        r"\[fluid\]\.spacing = 0\.005: the scene's ~8e\+03 particles .* need ~0\.00[34]\d* GiB on cpu",
+        r"\[fluid\]\.spacing = 0\.005: the scene's ~8e\+03 particles .* need ~0\.00[234]\d* GiB on cpu",
         message,
     )
-    assert "(292 B each)" in message and "more than its 0.000977 GiB" in message
+    assert "(280 B each)" in message and "more than its 0.000977 GiB" in message
 
 
 _TENSION = {"fluid": {"spacing": 0.02, "xsph": 0.1, "surface_tension": 0.05, "block": [BOX]}}
@@ -281,16 +281,16 @@ def test_the_bytes_per_particle_estimate_matches_what_a_simulation_holds(scene, 
     sim = Simulation(load_scene(scene), device="cpu", list_capacity=lists)
     sim.advance_steps(1)  # every pass has made its scratch
     n = sim.particle_count
-    cells = sim.neighbours.first.capacity + sim.neighbours.cell_counts.capacity
+    cells = sim.neighbours.first.capacity  # the counts share it (the scan is in place)
     held = (array_bytes((sim,)) - cells) / n
     per = size.solver_bytes_per_particle(sim.config.fluid.smoothing_ratio, sim.list_capacity)
     per += size.option_bytes_per_particle(sim.config)
     assert held == pytest.approx(per, abs=8.0), (held, per)
 
 
-def test_the_plain_layout_is_292_bytes_with_lists_and_132_without():
-    assert size.solver_bytes_per_particle(2.0) == 292
-    assert size.solver_bytes_per_particle(2.0, 0) == 132
+def test_the_plain_layout_is_280_bytes_with_lists_and_120_without():
+    assert size.solver_bytes_per_particle(2.0) == 280
+    assert size.solver_bytes_per_particle(2.0, 0) == 120
     base = load_scene_config("dam_break")
     # A scene with solids also holds the samples' own fields (52 B: normals, object id, critical
     # stress, depth, exposed, remaining, shear stress, fluid velocity, boundary mass) and packs
@@ -308,11 +308,11 @@ def test_solver_bytes_per_particle_follow_the_field_list(monkeypatch):
     before = size.solver_bytes_per_particle(2.0)
     extra = fields.Field("extra", fields.wp.vec4, True, "zeros", "test")
     monkeypatch.setattr(fields, "FIELDS", (*fields.FIELDS, extra))
-    # The field, and 4 B more of the reorder's one buffer, now as large as a vec4.
-    assert size.solver_bytes_per_particle(2.0) == before + 16 + 4
+    # The field, and the reorder's own buffer of 16 B: a vec4 does not fit the grid's spare 12 B.
+    assert size.solver_bytes_per_particle(2.0) == before + 16 + 16
     scratch = fields.Field("scratch", fields.wp.vec3, False, "zeros", "test", "xsph")
     monkeypatch.setattr(fields, "FIELDS", (*fields.FIELDS, scratch))
-    assert size.solver_bytes_per_particle(2.0) == before + 16 + 4  # conditional: an option's bytes
+    assert size.solver_bytes_per_particle(2.0) == before + 16 + 16  # conditional: an option's bytes
 
 
 def test_the_device_memory_is_the_host_ram_on_the_cpu():
@@ -438,9 +438,9 @@ def test_lists_may_pass_two_to_the_31_entries():
     # The lists are one 2-D array (capacity × slots) whose byte offsets are 64-bit: a 10⁸-particle
     # scene keeps its 40 entries a particle (4e9 in all), as the estimate counts them.
     base = load_scene_config("dam_break")
-    assert size.scene_bytes_per_particle(base) == 292 + size.option_bytes_per_particle(base)
+    assert size.scene_bytes_per_particle(base) == 280 + size.option_bytes_per_particle(base)
     need = size.solver_memory_bytes(1e8, base)
-    assert 292e8 < need < 304e8
+    assert 280e8 < need < 292e8
 
 
 def test_unused_scratch_fields_are_allocated_empty():

@@ -210,6 +210,35 @@ def test_fast_paths_match_the_plain_path(device, path):
         assert fast.launch_counts["fluid_forces"] == plain.launch_counts["fluid_forces"]
 
 
+def test_the_reorder_gathers_into_the_grids_spare_buffer_or_its_own(device):
+    # Every field fits the neighbour grid's spare bytes (12 a particle, free between builds), so
+    # the frame reorder gathers into them; a carried array wider than that gets a buffer of its
+    # own. Either way each particle's values travel with it: a carried vec4 holding each
+    # particle's id (exact in float32 at this size) still matches the ids after the reorders.
+    import warp as wp
+
+    from warp_erosion.passes.frame import reorder_buffers
+
+    sim = Simulation(_scene(), device)
+    ws = sim.workspace
+    views = reorder_buffers(ws)
+    assert {v.ptr for v in views.values()} == {ws.neighbours.spare.ptr}
+    assert "reorder.buffer" not in ws.scratch
+    ids = sim.state.ids.numpy().astype(np.float32)
+    tag = ws.carried_array("test.tag", ids.shape, wp.vec4)
+    tag.assign(np.repeat(ids[:, None], 4, axis=1))
+    views = reorder_buffers(ws)
+    own = ws.scratch["reorder.buffer"]
+    assert own.capacity == tag.capacity and {v.ptr for v in views.values()} == {own.ptr}
+    before = sim.state.positions.numpy()[np.argsort(sim.state.ids.numpy())]
+    sim.run(frames=2)
+    assert sim.launch_counts["reorder"] > 0
+    ids_now = sim.state.ids.numpy().astype(np.float32)
+    np.testing.assert_array_equal(tag.numpy(), np.repeat(ids_now[:, None], 4, axis=1))
+    assert not np.array_equal(sim.state.ids.numpy(), np.sort(sim.state.ids.numpy()))  # it reordered
+    assert not np.array_equal(_by_id(sim, "positions"), before)  # and moved
+
+
 def test_verlet_velocity_update_in_the_force_kernel_matches_its_own_pass(device, monkeypatch):
     # Without surface tension the force kernel ends the Verlet step itself; forcing the
     # separate pass (a surface-tension pass that adds exactly 0) must give the same run.

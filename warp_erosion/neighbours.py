@@ -49,7 +49,11 @@ class NeighbourGrid:
         grid: the :class:`~warp_erosion.kernels.neighbours.CellGrid` the kernels take.
         order: ``order[k]`` is the particle in sorted slot k (valid after :meth:`build`).
         cell_size, dims: the cells' edge [m] and their count per axis.
+        spare: a byte buffer free between builds (see ``__init__``).
     """
+
+    SPARE_BYTES = 12
+    """Bytes a particle of the sort's working arrays (three int32), free between builds."""
 
     def __init__(
         self,
@@ -68,12 +72,22 @@ class NeighbourGrid:
         self.cell_size, self.dims = grid_shape(lower, upper, cell_size, self.capacity)
         self.cell_count = self.dims[0] * self.dims[1] * self.dims[2]
         n = max(self.capacity, 1)
-        self.keys = wp.zeros(n, dtype=wp.int32, device=self.device)
-        self.ranks = wp.zeros(n, dtype=wp.int32, device=self.device)
-        self._arrivals = wp.zeros(n, dtype=wp.int32, device=self.device)
+        self.spare = wp.zeros(self.SPARE_BYTES * n, dtype=wp.uint8, device=self.device)
+        """The sort's working arrays as one byte buffer (keys, arrival ranks, arrivals:
+        :attr:`SPARE_BYTES` a particle). Nothing in it is needed between the end of a build
+        (:meth:`sort`) and the next :meth:`begin`, so a caller may use it there as scratch:
+        the frame reorder gathers each field into it."""
+        keys, ranks, arrivals = (
+            wp.array(ptr=self.spare.ptr + 4 * n * k, dtype=wp.int32, shape=n, device=self.device)
+            for k in range(3)
+        )
+        self.keys, self.ranks, self._arrivals = keys, ranks, arrivals
         self.order = wp.zeros(n, dtype=wp.int32, device=self.device)
         self.first = wp.zeros(self.cell_count + 1, dtype=wp.int32, device=self.device)
-        self.cell_counts = wp.zeros(self.cell_count + 1, dtype=wp.int32, device=self.device)
+        self.cell_counts = self.first
+        """The same array as :attr:`first`: between :meth:`begin` and :meth:`sort` it counts the
+        particles of each cell, and the sort's exclusive prefix sum turns it into the first slots
+        in place (one int32 a cell, where a separate count array took two)."""
         g = k_neighbours.CellGrid()
         g.lower = wp.vec3(*(float(v) for v in lower))
         g.inv_cell_size = 1.0 / self.cell_size
@@ -130,8 +144,9 @@ class NeighbourGrid:
         """Finish a build whose first ``count`` particles were assigned their cells since :meth:`begin`."""
         if count > self.capacity:
             raise ValueError(f"{count} points exceed the grid's capacity of {self.capacity}")
-        # The last count stays 0, so first[cells] = n.
-        wp.utils.array_scan(self.cell_counts, self.first, inclusive=False)
+        # In place (CUB's scan and Warp's CPU loop allow it); the last count, the parking cell's,
+        # is left out of the exclusive sum, so first[cells] = the particles outside it.
+        wp.utils.array_scan(self.first, self.first, inclusive=False)
         if count:
             wp.launch(
                 k_neighbours.scatter_to_cells,

@@ -22,6 +22,7 @@ import numpy as np
 import warp as wp
 
 from ..model import FLUID, ParticleSet
+from ..model.size import distinct_bytes
 from ..neighbours import NeighbourGrid
 from ..scene import load_scene
 from ..solver import Simulation
@@ -89,12 +90,13 @@ def array_bytes(owners: Iterable[object]) -> int:
     """Bytes of the distinct Warp arrays that ``owners`` hold: their attributes, and what the
     objects of this package (and the Warp structs of its kernels) among them hold in turn, through
     lists, tuples and dicts. Reading attributes generically, by type, keeps the bench from naming
-    a simulation's internals while still counting every array it owns."""
+    a simulation's internals while still counting every array it owns. Views that share memory
+    (typed views of one buffer, slices) count once: the total is that of the union of the
+    arrays' byte ranges."""
     owners = list(owners)
     owner_ids = {id(owner) for owner in owners}
     seen_objects: set[int] = set()
-    seen_pointers: set[int] = set()
-    total = 0
+    arrays: list[wp.array] = []
     stack = list(owners)
     while stack:
         obj = stack.pop()
@@ -102,16 +104,14 @@ def array_bytes(owners: Iterable[object]) -> int:
             continue
         seen_objects.add(id(obj))
         if isinstance(obj, wp.array):
-            if obj.ptr is not None and obj.ptr not in seen_pointers:
-                seen_pointers.add(obj.ptr)
-                total += obj.capacity
+            arrays.append(obj)
         elif isinstance(obj, dict):
             stack += obj.values()
         elif isinstance(obj, list | tuple):
             stack += obj
         elif (id(obj) in owner_ids or _is_ours(obj)) and hasattr(obj, "__dict__"):
             stack += vars(obj).values()
-    return total
+    return distinct_bytes(arrays)
 
 
 def memory_per_particle(

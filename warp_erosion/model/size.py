@@ -37,7 +37,7 @@ __all__ = [
 
 MAX_PARTICLES = 120_000_000
 """Most particles a scene may hold, fluid and solid samples of every block and object together
-(10⁸ with a margin: issue 17's size for one 80 GB GPU, 292 B each fluid-only, 132 B without neighbour lists); beyond
+(10⁸ with a margin: issue 17's size for one 80 GB GPU, 280 B each fluid-only, 120 B without neighbour lists); beyond
 this, or beyond the device's memory (:func:`check_scene_size`), a scene is refused before anything
 is sampled. Each block or
 object on its own is also held to it, since its sampling lattice is allocated whole."""
@@ -60,12 +60,24 @@ def check_particle_count(count: float, where: str, what: str) -> None:
 
 @functools.cache
 def _grid_bytes_per_particle() -> int:
-    """Bytes per particle of the neighbour grid's per-particle arrays, read off a small grid of
-    one cell on the CPU (so the count follows :class:`NeighbourGrid` as it is)."""
+    """Bytes per particle of the neighbour grid's per-particle arrays, read off two small grids
+    of one cell on the CPU (so the count follows :class:`NeighbourGrid` as it is; the views of
+    one buffer count once, :func:`distinct_bytes`)."""
     n = 64
-    grid = NeighbourGrid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 2.0, n, "cpu")
-    arrays = [a for a in vars(grid).values() if isinstance(a, wp.array) and a.shape == (n,)]
-    return sum(a.capacity for a in arrays) // n
+    small, large = (NeighbourGrid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 2.0, m, "cpu") for m in (n, 2 * n))
+    held = (distinct_bytes(a for a in vars(g).values() if isinstance(a, wp.array)) for g in (large, small))
+    return (next(held) - next(held)) // n
+
+
+def distinct_bytes(arrays) -> int:
+    """Bytes of the memory that the Warp ``arrays`` cover: the union of their byte ranges, so
+    that views of one buffer (typed views, slices) and an array met twice count once."""
+    ranges = sorted((int(a.ptr), int(a.ptr) + int(a.capacity)) for a in arrays if a.ptr is not None)
+    total, reach = 0, 0
+    for start, end in ranges:
+        total += max(end - max(start, reach), 0)
+        reach = max(reach, end)
+    return total
 
 
 @functools.cache
@@ -111,11 +123,12 @@ def solver_bytes_per_particle(smoothing_ratio: float, list_capacity: int | None 
     """Device bytes the solver allocates per particle at ``smoothing_ratio`` = h / spacing,
     from its layout: every field of :data:`~warp_erosion.kernels.fields.FIELDS` (the
     conditional ones, solid-only and scratch, are :func:`option_bytes_per_particle`'s), the frame reorder's one
-    buffer (the largest persistent field), the neighbour grid's per-particle arrays, and the
+    buffer (the largest persistent field, none where the neighbour grid's spare buffer holds
+    it), the neighbour grid's per-particle arrays, and the
     packed scratch of :class:`~warp_erosion.kernels.model.Packed` with its neighbour lists
     (``list_capacity`` int32 entries a particle, default ``default_list_capacity``;
     ``surface``, 16 B, only with ``solids``, as the workspace allocates it). 292 B at h = 2
-    spacings with lists, 132 B without (docs/performance.md)."""
+    spacings with lists, 120 B without (docs/performance.md)."""
     from ..kernels.fields import FIELDS
     from ..kernels.model import Packed
     from ..passes.workspace import default_list_capacity
@@ -123,6 +136,8 @@ def solver_bytes_per_particle(smoothing_ratio: float, list_capacity: int | None 
     size = wp.types.type_size_in_bytes
     fields = sum(size(f.dtype) for f in FIELDS if not f.needed_for)
     reorder = max(size(f.dtype) for f in FIELDS if f.persistent)
+    if reorder <= NeighbourGrid.SPARE_BYTES:
+        reorder = 0  # gathered into the grid's spare buffer (passes/frame.py)
     lists = default_list_capacity(smoothing_ratio) if list_capacity is None else list_capacity
     packed = sum(
         size(v.type.dtype) * (lists if name == "neighbours" else 1)
@@ -141,11 +156,11 @@ def scene_bytes_per_particle(config: SceneConfig) -> int:
 
 def solver_memory_bytes(count: float, config: SceneConfig) -> float:
     """Device bytes for ``count`` particles of ``config``: :func:`scene_bytes_per_particle` each,
-    and two int32 per cell of the neighbour grid over the domain at cells of h/2 (the finer of
+    and one int32 per cell of the neighbour grid over the domain at cells of h/2 (the finer of
     the solver's defaults; the grid caps its cells per particle, :func:`grid_shape`)."""
     h = config.fluid.smoothing_length
     _, dims = grid_shape(config.domain.lower, config.domain.upper, 0.5 * h, int(min(count, 2**62)))
-    return count * scene_bytes_per_particle(config) + 8.0 * math.prod(dims)
+    return count * scene_bytes_per_particle(config) + 4.0 * math.prod(dims)
 
 
 def device_memory_bytes(device) -> int:

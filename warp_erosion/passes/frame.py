@@ -21,15 +21,20 @@ def _reordered(ws) -> dict:
 def reorder_buffers(ws) -> dict:
     """The reorder's gather target for each array it gathers: a typed view of one byte buffer as
     large as the largest of them (each array is gathered into it and copied back in turn, so one
-    buffer serves all: 12 B per particle where one per field took 112 B). The buffer is made,
-    or grown, on first use: a pass that adds a carried array calls this in its ``prepare`` so
-    that nothing is allocated inside a captured graph."""
+    buffer serves all, where one per field took 112 B a particle). The buffer is the neighbour
+    grid's :attr:`~warp_erosion.neighbours.NeighbourGrid.spare`, free between builds (the
+    reorder runs after one and the grid is rebuilt after it), where that is large enough, as
+    for every field of :mod:`~warp_erosion.kernels.fields` (12 B at most); else one made, or
+    grown, on first use: a pass that adds a carried array calls this in its ``prepare`` so that
+    nothing is allocated inside a captured graph."""
     arrays = _reordered(ws)
     need = max((a.capacity for a in arrays.values()), default=0)
-    buffer = ws.scratch.get("reorder.buffer")
-    if buffer is None or buffer.capacity < need:
-        ws.scratch.pop("reorder.buffer", None)
-        buffer = ws.scratch_array("reorder.buffer", max(need, 1), wp.uint8)
+    buffer = ws.neighbours.spare
+    if buffer.capacity < need:
+        buffer = ws.scratch.get("reorder.buffer")
+        if buffer is None or buffer.capacity < need:
+            ws.scratch.pop("reorder.buffer", None)
+            buffer = ws.scratch_array("reorder.buffer", need, wp.uint8)
     return {
         name: wp.array(ptr=buffer.ptr, dtype=a.dtype, shape=a.shape, capacity=a.capacity, device=ws.device)
         for name, a in arrays.items()
