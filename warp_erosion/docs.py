@@ -285,7 +285,7 @@ _CROSS_KEY_RULES = """\
   straight along Y (the camera's up); `[render].light` must not be zero.
 - All blocks and solids together may hold at most 1.2 × 10⁸ particles, estimated from their
   volumes before anything is sampled, and must fit the device's memory (the solver's bytes
-  per particle, ~292 at `smoothing_ratio` = 2 without solids and ~360 with them, against the
+  per particle, ~280 at `smoothing_ratio` = 2 without solids and ~348 with them, against the
   GPU's memory or the host's RAM).
 - Loading warns (it does not refuse) when a block's speed, or the free-fall speed over the
   domain's height sqrt(2 g H), exceeds 0.3 of the sound speed.

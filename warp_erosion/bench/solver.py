@@ -29,7 +29,7 @@ __all__ = [
 LARGE_SIZES = (16_000_000, 100_000_000)
 """The CUDA bench's large rows (without ``--quick``), each from its lattice and after
 :data:`DEVELOPED_TIME` of flow, with the default neighbour lists and without (``list_capacity``
-0: 132 B a particle where the lists make it 292 B, fluid-only): issue 17's sizes. A size the device cannot
+0: 120 B a particle where the lists make it 280 B, fluid-only): issue 17's sizes. A size the device cannot
 hold is a row saying so."""
 
 DEVELOPED_TIME = 0.25
