@@ -345,7 +345,10 @@ def test_parallel_study_gives_the_serial_results(monkeypatch):
     parallel = study.accuracy_study("cpu", tiny, run_all=run_all)
 
     def untimed(rows):
-        return [{k: v for k, v in r.items() if "wall" not in k and "pareto" not in k} for r in rows]
+        return [
+            {k: v for k, v in r.items() if "wall" not in k and k != "cpu_s" and "pareto" not in k}
+            for r in rows
+        ]
 
     for kind in serial:  # NaN fields (no front reached yet) compare equal too
         np.testing.assert_equal(untimed(parallel[kind]), untimed(serial[kind]), err_msg=kind)

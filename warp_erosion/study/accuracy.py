@@ -41,7 +41,8 @@ def run_dam_break(
     """One dam-break run up to dimensionless time ``t_end``, its front errors and wall time.
 
     Wall time covers the stepping and the per-frame front read-back, not the scene set-up or the
-    kernel compile. A blow-up ends the run; its row carries the message and NaN errors.
+    kernel compile; ``cpu_s`` is this process's CPU time (``time.process_time``) over the same
+    span, the measure that a shared machine's load does not inflate. A blow-up ends the run; its row carries the message and NaN errors.
     ``no_slip = "floor"`` runs it with a no-slip floor (``[domain].no_slip``).
     """
     reference = load_martin_moyce() if reference is None else reference
@@ -61,7 +62,7 @@ def run_dam_break(
     dts, status = [sim.dt], "ok"
     compression, solves = [], []
     sync_device(device)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     try:
         for _ in range(frames):
             sim.advance_frame()
@@ -76,7 +77,7 @@ def run_dam_break(
     except SimulationBlowUp as exc:
         status = f"blew up at step {exc.step}"
     sync_device(device)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     t_arr = np.asarray(t_sim)
     errors = compare_front(t_arr, np.asarray(z_front), reference, z_limit)
     errors_max = compare_front(t_arr, np.asarray(z_max), reference, z_limit)
@@ -96,6 +97,7 @@ def run_dam_break(
         "dt_limit": sim.dt_limit,
         "steps": sim.step_count,
         "wall_s": wall,
+        "cpu_s": cpu,
         "error": errors["mae"],
         "mae": errors["mae"],
         "rmse": errors["rmse"],
@@ -484,18 +486,31 @@ def add_self_convergence(rows: list[dict]) -> None:
         if not runs:
             continue
         ref = min(runs, key=lambda r: (r["spacing"], r["cfl"]))
-        t_ref, z_ref = np.asarray(ref["T"]), np.asarray(ref["Z"])
         for r in runs:
-            t, z = np.asarray(r["T"]), np.asarray(r["Z"])
-            keep = (t_ref <= t[-1]) & (z_ref < _z_limit(ref)) & (t_ref > 0.0)
-            z_at = np.interp(t_ref[keep], t, z)
-            ok = np.isfinite(z_at) & (z_at < _z_limit(r))
-            diff = np.abs(z_at[ok] - z_ref[keep][ok])
-            r["self_error"] = float(diff.mean()) if len(diff) else math.nan
+            r["self_error"] = front_difference(r, ref)
             r["reference"] = r is ref
     for r in rows:
         r.setdefault("self_error", math.nan)
         r.setdefault("reference", False)
+
+
+def front_difference(row: dict, ref: dict) -> float:
+    """Mean |Z - Z_ref| of dam-break row ``row``'s front against the front of row ``ref``, which
+    may be any run: another spacing or cfl, another EOS or floor, another solver.
+
+    Taken at the reference's frames T_k > 0 up to ``row``'s last frame, ``row``'s Z(T)
+    interpolated linearly there, and only where both fronts are short of their far-wall limit
+    (``z_limit``, 2 spacings from the wall): mean over those k of |Z(T_k) - Z_ref(T_k)|. A
+    reference that ends before ``row`` is compared over its own span; NaN when no frame is left.
+    :func:`add_self_convergence` is this against the finest run of the same solver, EOS and floor.
+    """
+    t_ref, z_ref = np.asarray(ref["T"]), np.asarray(ref["Z"])
+    t, z = np.asarray(row["T"]), np.asarray(row["Z"])
+    keep = (t_ref <= t[-1]) & (z_ref < _z_limit(ref)) & (t_ref > 0.0)
+    z_at = np.interp(t_ref[keep], t, z)
+    ok = np.isfinite(z_at) & (z_at < _z_limit(row))
+    diff = np.abs(z_at[ok] - z_ref[keep][ok])
+    return float(diff.mean()) if len(diff) else math.nan
 
 
 def _z_limit(row: dict) -> float:
