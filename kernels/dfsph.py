@@ -190,6 +190,12 @@ class PairQuery:
     row_stride: int
     pair_gradient: wp.array(dtype=wp.vec3)
     pair_mirror: wp.array(dtype=wp.vec3)
+    box_lower: wp.vec3
+    """The position update's inset box (the density prediction's realised velocities,
+    kernels/dfsph_wall.py; unset elsewhere)."""
+    box_upper: wp.vec3
+    step: float
+    """Δt of that position update (0: unset)."""
 
 
 @wp.func
@@ -219,6 +225,7 @@ def pair_query(
         q.wall_loop_end = 8
     q.slots_total = packed.points.shape[0]
     q.capacity = packed.neighbours.shape[0]
+    q.step = 0.0
     return q
 
 

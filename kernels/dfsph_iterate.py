@@ -24,7 +24,7 @@ from .dfsph import (
     pair_query,
     pair_row,
 )
-from .dfsph_wall import own_image_correction
+from .dfsph_wall import own_image_correction, realised_velocity
 from .model import Model, Packed
 from .neighbours import HOT_KERNEL_OPTIONS, NOT_PERIODIC, CellGrid, entry_loop, slot_loop
 from .phase import FLUID, SOLID
@@ -53,8 +53,12 @@ def image_divergence(n: Mover, q: PairQuery, image: wp.vec3, m: int, acc: float)
 
 
 @functools.cache
-def divergence_term(with_walls: bool):
-    """Pair term of Dθ_i/Dt = Σ_j V_j (v_i − v_j)·∇W_ij (solids at rest; images reflected)."""
+def divergence_term(with_walls: bool, realised: bool = False, floor_only: bool = False, walled: int = 0b111):
+    """Pair term of Dθ_i/Dt = Σ_j V_j (v_i − v_j)·∇W_ij (solids at rest; images reflected);
+    ``realised``: a fluid v_j as the position update realises it (kernels/dfsph_wall.py's
+    :func:`~.dfsph_wall.realised_velocity`, the box and Δt from ``q.box_lower``, ``q.box_upper``,
+    ``q.step``), as the density prediction reads it."""
+    moved = realised_velocity(floor_only, walled)
 
     @wp.func
     def term(packed: Packed, q: PairQuery, j: int, acc: float) -> float:
@@ -69,6 +73,8 @@ def divergence_term(with_walls: bool):
         n.v = wp.vec3(0.0)
         if int(m4[3]) == FLUID:
             n.v = wp.vec3(m4[0], m4[1], m4[2])
+            if wp.static(realised):
+                n.v = moved(x_j, n.v, q.step, q.box_lower, q.box_upper)
         out = acc + n.volume * wp.dot(q.v - n.v, grad_w_cubic(r, q.h))
         if wp.static(with_walls):
             out = wp.static(wall_image_loop(image_divergence))(
@@ -86,6 +92,37 @@ def listed_rate(packed: Packed, row: Row, j: int, t: int, acc: float) -> float:
     return acc - wp.dot(wp.vec3(m4[0], m4[1], m4[2]), row.pairs[row.base + t * row.stride])
 
 
+@wp.struct
+class MovedRow:
+    """:class:`~.dfsph.Row` with the position update's inset box and Δt: the listed density
+    prediction reads the neighbours' realised velocities (:func:`listed_realised_rate`)."""
+
+    pairs: wp.array(dtype=wp.vec3)
+    base: int
+    stride: int
+    lower: wp.vec3
+    upper: wp.vec3
+    step: float
+
+
+@functools.cache
+def listed_realised_rate(floor_only: bool, walled: int = 0b111):
+    """:func:`listed_rate` with a fluid neighbour's ṽ_j = (P(x_j + Δt v_j) − x_j)/Δt
+    (kernels/dfsph_wall.py's :func:`~.dfsph_wall.realised_velocity`): −ṽ_j·H_e."""
+    moved = realised_velocity(floor_only, walled)
+
+    @wp.func
+    def term(packed: Packed, row: MovedRow, j: int, t: int, acc: float) -> float:
+        m4 = packed.motion[j]
+        v = wp.vec3(m4[0], m4[1], m4[2])
+        if int(m4[3]) == FLUID:
+            p4 = packed.points[j]
+            v = moved(wp.vec3(p4[0], p4[1], p4[2]), v, row.step, row.lower, row.upper)
+        return acc - wp.dot(v, row.pairs[row.base + t * row.stride])
+
+    return term
+
+
 @wp.func
 def listed_push(packed: Packed, row: Row, j: int, t: int, acc: wp.vec3) -> wp.vec3:
     """The t-th listed pair's part of Σ_j V_j (κ_i + κ_j) ∇W_ij but κ_i g_i: κ_j G_e (κ_j is 0
@@ -94,18 +131,25 @@ def listed_push(packed: Packed, row: Row, j: int, t: int, acc: wp.vec3) -> wp.ve
 
 
 @functools.cache
-def predict_kernel(walls: str, mode: int, periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+def predict_kernel(
+    walls: str, mode: int, periodic: tuple[bool, bool, bool] = NOT_PERIODIC, realised: bool = True
+):
     """The source s_i, κ_i = s_i α_i/Δt² and the residual sums of one Jacobi iteration.
 
     ``mode`` :data:`DENSITY`: s_i = max(θ_i + Δt Dθ_i/Dt − 1, 0); :data:`DIVERGENCE`:
     s_i = max(Δt Dθ_i/Dt, 0). Launched tiled: with ``accumulate`` each block adds (Σ s, fluid
     count, max s) once to ``solve.residual[3 mode : 3 mode + 3]`` (without: the source before the warm
-    start, which only its sign is read of). ``periodic``: as :func:`density_factor_kernel`'s."""
+    start, which only its sign is read of). ``periodic``: as :func:`density_factor_kernel`'s.
+    ``realised`` (the density solve with walls): Dθ_i/Dt from the velocities the position update
+    realises, v_i and every fluid v_j replaced by (P(x + Δt v) − x)/Δt, P its wall projection
+    (kernels/dfsph_wall.py)."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
     walled = walled_axes(periodic)
-    searched = slot_loop(divergence_term(with_walls), periodic)
-    listed = entry_loop(listed_rate)
+    realised = bool(realised) and with_walls and mode == DENSITY
+    searched = slot_loop(divergence_term(with_walls, realised, floor_only_flag, walled), periodic)
+    listed = entry_loop(listed_realised_rate(floor_only_flag, walled) if realised else listed_rate)
+    moved = realised_velocity(floor_only_flag, walled)
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def dfsph_predict(model: Model, grid: CellGrid, packed: Packed, dt: float, solve: Solve, accumulate: int):
@@ -126,12 +170,28 @@ def predict_kernel(walls: str, mode: int, periodic: tuple[bool, bool, bool] = NO
                     solve.density_scale,
                     wp.static(walled),
                 )
+                if wp.static(realised):
+                    inset = wp.vec3(solve.wall_margin)
+                    q.box_lower = model.lower + inset
+                    q.box_upper = model.upper - inset
+                    q.step = dt
+                    q.v = moved(q.x, q.v, dt, q.box_lower, q.box_upper)
                 count = packed.neighbour_count[k]
                 rate = float(0.0)
                 if count <= q.capacity:
                     row = pair_row(solve, solve.pair_mirror, k, q.slots_total, q.capacity)
                     rate = wp.dot(q.v, solve.gradient[k])
-                    rate = wp.static(listed)(packed.neighbours, count, k, packed, row, rate)
+                    if wp.static(realised):
+                        mrow = MovedRow()
+                        mrow.pairs = row.pairs
+                        mrow.base = row.base
+                        mrow.stride = row.stride
+                        mrow.lower = q.box_lower
+                        mrow.upper = q.box_upper
+                        mrow.step = dt
+                        rate = wp.static(listed)(packed.neighbours, count, k, packed, mrow, rate)
+                    else:
+                        rate = wp.static(listed)(packed.neighbours, count, k, packed, row, rate)
                 else:
                     rate = wp.static(searched)(grid, q.x, q.h, packed, q, rate)
                 if wp.static(mode == DENSITY):

@@ -15,6 +15,16 @@ prediction does not know either. The density solve therefore predicts
 ``D_own = V_i Σ_m (v_i − R_m v_i)·∇W(x_i − x_i^m)`` the own images' linear part of Dθ_i/Dt and
 ``x*_i`` = the wall projection of ``x_i + Δt v_i``: exactly the own-image density the next
 density pass sums (the other neighbours stay linear; their images move with them).
+
+The projection stops the neighbours too: a particle on the inset plane whose velocity points into
+the wall does not move along it, though its velocity keeps the normal part (the solve pushes it
+there again every step). The prediction therefore reads every fluid particle's velocity as the
+position update realises it (:func:`realised_velocity`), ``ṽ_j = (P(x_j + Δt v_j) − x_j)/Δt``,
+P the projection onto the inset box: the first-order change of the next density pass's θ_i, up
+to the curvature of W. Measured on the 0.02 m dam break (cfl 0.4, CPU): its worst particle
+(1.24%, predicted 0.39%) sat beside a neighbour on the back wall's inset plane moving into the wall
+at 0.52 m/s; the linear term of that one pair read −1.40% of θ_i, the realised −0.61%
+(docs/accuracy.md, issue 18).
 """
 
 import functools
@@ -43,6 +53,29 @@ def own_images(x: wp.vec3, v: wp.vec3, h: float, mask: int, planes: wp.vec3) -> 
                 grad = wp.vec3(wg[0], wg[1], wg[2])
                 out = out + wp.vec2(wg[3], wp.dot(v - reflect_velocity(v, m), grad))
     return out
+
+
+@functools.cache
+def realised_velocity(floor_only: bool, walled: int = 0b111):
+    """``moved(x, v, dt, lower, upper) -> vec3``: ``(P(x + Δt v) − x)/Δt``, P the position
+    update's wall projection onto the box [lower, upper] (the domain inset by the margin), the
+    velocity the next position update realises (``v`` itself where it crosses no wall; ``v``
+    where ``dt`` ≤ 0)."""
+    project = wall_projection(floor_only, walled)
+
+    @wp.func
+    def moved(x: wp.vec3, v: wp.vec3, dt: float, lower: wp.vec3, upper: wp.vec3) -> wp.vec3:
+        if not (dt > 0.0):
+            return v
+        y = x + dt * v
+        p = project(y, v, lower, upper, 0.0)
+        out = v
+        for a in range(3):
+            if p.x[a] != y[a]:  # stopped on this axis: the displacement to the plane
+                out[a] = (p.x[a] - x[a]) / dt
+        return out
+
+    return moved
 
 
 @functools.cache

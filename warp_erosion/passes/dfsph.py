@@ -58,6 +58,11 @@ surface tension and the 20 m/s impact end stable (energy gain ≤ 0.53%) instead
 0.02 m dam break)."""
 
 
+REALISED_MOTION = True
+"""The density solve predicts with the velocities the position update realises: a particle that
+the wall projection stops on the inset plane moves only to it (kernels/dfsph_wall.py)."""
+
+
 def lattice_sums(spacing: float, h: float) -> tuple[float, float, int]:
     """(Σ W_poly6, Σ W_cubic, neighbours) over an infinite cubic lattice of ``spacing`` within
     ``h`` of the origin (the origin in both sums, not among the neighbours), float64."""
@@ -232,7 +237,7 @@ def _run_solve(
     s, n, dev = _solve(ws), ws.particle_count, ws.device
     walls, periodic = ws.features.walls, ws.features.periodic
     update = k_iterate.update_kernel(walls, periodic)
-    predict = k_iterate.predict_kernel(walls, mode, periodic)
+    predict = k_iterate.predict_kernel(walls, mode, periodic, REALISED_MOTION)
     check = k_step.check_kernel(mode)
     block = SOLVE_BLOCK if ws.cuda_variants else 1
     blocks = (n + block - 1) // block
