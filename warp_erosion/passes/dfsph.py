@@ -384,6 +384,16 @@ def report_frame(sim) -> None:
         log.info("%s", line)
 
 
+def _realised(sim) -> str:
+    """The plan's note on the walls in the density prediction (kernels/dfsph_wall.py)."""
+    if sim.features.walls == "none" or not REALISED_MOTION:
+        return ""
+    return (
+        "; ρ* predicted with the velocities the position update realises (a particle the wall "
+        "projection stops moves only to the inset plane) and the own wall images summed where it goes"
+    )
+
+
 def _last(sim) -> str:
     stats = getattr(sim, "solver_stats", None)
     return (
@@ -463,6 +473,7 @@ DFSPH_PRESSURE = PassSpec(
             f"{sim.config.fluid.density_error:g} (≤ {sim.config.fluid.max_density_iterations} "
             f"iterations), warm-started; p = ρ0 κ"
         )
+        + _realised(sim)
         + _last(sim)
     ),
     _pressure,
