@@ -10,8 +10,10 @@ V_b = c Ψ_b/ρ0; c below). A step (passes/dfsph.py) is
    kernel reads a divergence that is not there);
 4. non-pressure accelerations (the WCSPH force kernel with the pressure terms at zero), ``v* = v + a Δt``;
 5. the constant-density solve: Jacobi iterations on v* until mean(max(θ*_i − 1, 0)) ≤ η,
-   θ*_i = θ_i + Δt Dθ_i/Dt (2017 eq. 9), a particle's own wall images summed exactly where the
-   next position update (with the same Δt: dfsph_step.advect_kernel) puts it (kernels/dfsph_wall.py).
+   θ*_i = θ_i + Δt Dθ_i/Dt (2017 eq. 9), a particle's own wall images and its neighbours' summed
+   exactly where the next position update (with the same Δt: dfsph_step.advect_kernel) puts them,
+   every velocity in it as that update realises it (stopped on the inset planes;
+   kernels/dfsph_wall.py).
 
 Both means run over the fluid particles with at least ``min_support`` neighbours (a free
 surface's read 0 and would dilute the mean: on a hydrostatic column at 0.02 m the interior's
@@ -167,6 +169,13 @@ class Solve:
     chebyshev_radius: float
     """ρ of the Chebyshev semi-iteration (0: plain relaxed Jacobi; passes/dfsph.py's
     CHEBYSHEV_RADIUS)."""
+    realised: wp.array(dtype=wp.vec3)
+    """ṽ of each slot: its velocity as the next position update realises it (a fluid slot's
+    (P(x + Δt v) − x)/Δt, P the wall projection; kernels/dfsph_step.realise_kernel), which the
+    density solve's listed prediction reads."""
+    image_correction: wp.array(dtype=float)
+    """What the wall images of slot k's neighbours add to θ*_k beyond the linear prediction, summed
+    at the density solve's first prediction and held for its iterations (kernels/dfsph_wall.py)."""
 
 
 @wp.struct

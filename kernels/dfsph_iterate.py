@@ -11,6 +11,7 @@ import functools
 import warp as wp
 
 from .boundary import (
+    near_wall_mask,
     reflect_velocity,
     wall_image_loop,
     wall_mode,
@@ -24,9 +25,9 @@ from .dfsph import (
     pair_query,
     pair_row,
 )
-from .dfsph_wall import own_image_correction, realised_velocity
+from .dfsph_wall import ImageQuery, neighbour_image_term, own_image_correction, realised_velocity
 from .model import Model, Packed
-from .neighbours import HOT_KERNEL_OPTIONS, NOT_PERIODIC, CellGrid, entry_loop, slot_loop
+from .neighbours import HOT_KERNEL_OPTIONS, NOT_PERIODIC, CellGrid, entry_loop, listed_loop, slot_loop
 from .phase import FLUID, SOLID
 from .smoothing import grad_w_cubic
 
@@ -94,33 +95,20 @@ def listed_rate(packed: Packed, row: Row, j: int, t: int, acc: float) -> float:
 
 @wp.struct
 class MovedRow:
-    """:class:`~.dfsph.Row` with the position update's inset box and Δt: the listed density
-    prediction reads the neighbours' realised velocities (:func:`listed_realised_rate`)."""
+    """:class:`~.dfsph.Row` with the slots' realised velocities (``Solve.realised``), which the
+    listed density prediction reads (:func:`listed_realised_rate`)."""
 
     pairs: wp.array(dtype=wp.vec3)
     base: int
     stride: int
-    lower: wp.vec3
-    upper: wp.vec3
-    step: float
+    realised: wp.array(dtype=wp.vec3)
 
 
-@functools.cache
-def listed_realised_rate(floor_only: bool, walled: int = 0b111):
-    """:func:`listed_rate` with a fluid neighbour's ṽ_j = (P(x_j + Δt v_j) − x_j)/Δt
-    (kernels/dfsph_wall.py's :func:`~.dfsph_wall.realised_velocity`): −ṽ_j·H_e."""
-    moved = realised_velocity(floor_only, walled)
-
-    @wp.func
-    def term(packed: Packed, row: MovedRow, j: int, t: int, acc: float) -> float:
-        m4 = packed.motion[j]
-        v = wp.vec3(m4[0], m4[1], m4[2])
-        if int(m4[3]) == FLUID:
-            p4 = packed.points[j]
-            v = moved(wp.vec3(p4[0], p4[1], p4[2]), v, row.step, row.lower, row.upper)
-        return acc - wp.dot(v, row.pairs[row.base + t * row.stride])
-
-    return term
+@wp.func
+def listed_realised_rate(packed: Packed, row: MovedRow, j: int, t: int, acc: float) -> float:
+    """:func:`listed_rate` with the neighbour's realised velocity ṽ_j (``Solve.realised``,
+    kernels/dfsph_step.realise_kernel): −ṽ_j·H_e."""
+    return acc - wp.dot(row.realised[j], row.pairs[row.base + t * row.stride])
 
 
 @wp.func
@@ -132,7 +120,11 @@ def listed_push(packed: Packed, row: Row, j: int, t: int, acc: wp.vec3) -> wp.ve
 
 @functools.cache
 def predict_kernel(
-    walls: str, mode: int, periodic: tuple[bool, bool, bool] = NOT_PERIODIC, realised: bool = True
+    walls: str,
+    mode: int,
+    periodic: tuple[bool, bool, bool] = NOT_PERIODIC,
+    realised: bool = True,
+    images: bool = True,
 ):
     """The source s_i, κ_i = s_i α_i/Δt² and the residual sums of one Jacobi iteration.
 
@@ -148,8 +140,47 @@ def predict_kernel(
     walled = walled_axes(periodic)
     realised = bool(realised) and with_walls and mode == DENSITY
     searched = slot_loop(divergence_term(with_walls, realised, floor_only_flag, walled), periodic)
-    listed = entry_loop(listed_realised_rate(floor_only_flag, walled) if realised else listed_rate)
+    listed = entry_loop(listed_realised_rate if realised else listed_rate)
     moved = realised_velocity(floor_only_flag, walled)
+    images = bool(images) and realised and not any(periodic)
+    image_loop = listed_loop(neighbour_image_term(floor_only_flag, walled))
+
+    @wp.func
+    def image_correction(
+        model: Model,
+        grid: CellGrid,
+        packed: Packed,
+        dt: float,
+        solve: Solve,
+        q: PairQuery,
+        k: int,
+        count: int,
+        accumulate: int,
+    ) -> float:
+        """The neighbours' images' part of θ*_k beyond the linear prediction, summed at the solve's
+        first prediction after its warm start and held for its later iterations (0 in the sign-only
+        prediction before the warm start)."""
+        if accumulate == 0:
+            return 0.0
+        if solve.predictions[mode] != 0:
+            return solve.image_correction[k]
+        iq = ImageQuery()
+        iq.x = q.x
+        iq.v = q.v
+        iq.mask = q.wall_mask
+        iq.planes = q.planes
+        iq.x_next = q.x + dt * q.v
+        iq.mask_next = near_wall_mask(iq.x_next, model.lower, model.upper, q.h, floor_only) & wp.static(
+            walled
+        )
+        iq.slot = k
+        iq.h = q.h
+        iq.dt = dt
+        iq.inv_rest_density = q.inv_rest_density
+        iq.realised = solve.realised
+        value = wp.static(image_loop)(grid, q.x, q.h, packed.neighbours, count, k, packed, iq, float(0.0))
+        solve.image_correction[k] = value
+        return value
 
     @wp.kernel(module="unique", module_options=HOT_KERNEL_OPTIONS)
     def dfsph_predict(model: Model, grid: CellGrid, packed: Packed, dt: float, solve: Solve, accumulate: int):
@@ -186,9 +217,7 @@ def predict_kernel(
                         mrow.pairs = row.pairs
                         mrow.base = row.base
                         mrow.stride = row.stride
-                        mrow.lower = q.box_lower
-                        mrow.upper = q.box_upper
-                        mrow.step = dt
+                        mrow.realised = solve.realised
                         rate = wp.static(listed)(packed.neighbours, count, k, packed, mrow, rate)
                     else:
                         rate = wp.static(listed)(packed.neighbours, count, k, packed, row, rate)
@@ -209,6 +238,10 @@ def predict_kernel(
                                 solve.wall_margin,
                                 model.restitution,
                             )
+                            if wp.static(images):  # the neighbours' images, exactly
+                                own = own + image_correction(
+                                    model, grid, packed, dt, solve, q, k, count, accumulate
+                                )
                     target = float(1.0)
                     if solve.closed == 1 and solve.theta_sum[1] > 0.0:
                         target = wp.max(1.0, solve.theta_sum[0] / solve.theta_sum[1])
@@ -281,14 +314,21 @@ def packed_kappa(packed: Packed, j: int) -> float:
 
 
 @functools.cache
-def update_kernel(walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_PERIODIC):
+def update_kernel(
+    walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_PERIODIC, realise: bool = False
+):
     """``v_i -= Δt Σ_j V_j (κ_i + κ_j) ∇W_ij`` over the listed neighbours and their images
     (κ_j read from ``packed.terms``, see :func:`packed_kappa`); ``kappa_sum += κ_i``. Where
     ``solve.chebyshev[0]`` ω ≠ 1 and κ_i > 0 both are then extrapolated from their values before
     the last update, ``y ← y_prev + ω (y − y_prev)``; every update keeps its inputs as the next's
     y_prev.
-    ``periodic``: as :func:`density_factor_kernel`'s."""
+    ``periodic``: as :func:`density_factor_kernel`'s. ``realise`` (the density solve with walls):
+    also ``solve.realised[k]`` = (P(x + Δt v) − x)/Δt of the new v (:func:`~.dfsph_wall.realised_velocity`),
+    which the next prediction reads for the neighbours (a slot that is not fluid keeps a stale
+    value there, read only against its H_e = 0)."""
     with_walls, floor_only_flag = wall_mode(walls)
+    moved = realised_velocity(floor_only_flag, walled_axes(periodic))
+    realise = bool(realise) and with_walls
     floor_only = 1 if floor_only_flag else 0
     walled = walled_axes(periodic)
     searched = slot_loop(push_term(with_walls), periodic)
@@ -326,5 +366,8 @@ def update_kernel(walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_P
         solve.previous_kappa_sum[k] = solve.kappa_sum[k]
         packed.motion[k] = wp.vec4(v[0], v[1], v[2], m4[3])
         solve.kappa_sum[k] = applied
+        if wp.static(realise):
+            inset = wp.vec3(solve.wall_margin)
+            solve.realised[k] = moved(q.x, v, dt, model.lower + inset, model.upper - inset)
 
     return dfsph_update

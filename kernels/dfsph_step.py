@@ -6,8 +6,9 @@ import functools
 
 import warp as wp
 
-from .boundary import wall_mode
+from .boundary import wall_mode, walled_axes
 from .dfsph import MAX_ERROR_FACTOR, STATS_STRIDE, Solve
+from .dfsph_wall import realised_velocity
 from .fields import State
 from .integrate import confinement
 from .model import Model, Packed
@@ -102,15 +103,41 @@ def store_kappa(grid: CellGrid, packed: Packed, scale: float, solve: Solve, stor
     stored[grid.order[k]] = value
 
 
-@wp.kernel
-def predict_velocity(grid: CellGrid, packed: Packed, dt: float, accelerations: wp.array(dtype=wp.vec3)):
-    """v* = v + Δt a_nonpressure of fluid slots (a in particle order)."""
-    k = wp.tid()
-    m4 = packed.motion[k]
-    if int(m4[3]) != FLUID:
-        return
-    v = wp.vec3(m4[0], m4[1], m4[2]) + dt * accelerations[grid.order[k]]
-    packed.motion[k] = wp.vec4(v[0], v[1], v[2], m4[3])
+@functools.cache
+def predict_velocity_kernel(
+    walls: str = "none", periodic: tuple[bool, bool, bool] = NOT_PERIODIC, realise: bool = False
+):
+    """v* = v + Δt a_nonpressure of fluid slots (a in particle order); with ``realise`` also
+    ``solve.realised[k]`` = ṽ* = (P(x + Δt v*) − x)/Δt, P the position update's wall projection
+    onto the box inset by ``solve.wall_margin`` (:func:`~.dfsph_wall.realised_velocity`), which
+    the density solve's first prediction reads (its updates keep it: dfsph_iterate.update_kernel)."""
+    with_walls, floor_only = wall_mode(walls)
+    moved = realised_velocity(floor_only, walled_axes(periodic))
+    realise = bool(realise) and with_walls
+
+    @wp.kernel
+    def dfsph_predict_velocity(
+        model: Model,
+        grid: CellGrid,
+        packed: Packed,
+        dt: float,
+        accelerations: wp.array(dtype=wp.vec3),
+        solve: Solve,
+    ):
+        k = wp.tid()
+        m4 = packed.motion[k]
+        if int(m4[3]) != FLUID:
+            return
+        v = wp.vec3(m4[0], m4[1], m4[2]) + dt * accelerations[grid.order[k]]
+        packed.motion[k] = wp.vec4(v[0], v[1], v[2], m4[3])
+        if wp.static(realise):
+            p4 = packed.points[k]
+            inset = wp.vec3(solve.wall_margin)
+            solve.realised[k] = moved(
+                wp.vec3(p4[0], p4[1], p4[2]), v, dt, model.lower + inset, model.upper - inset
+            )
+
+    return dfsph_predict_velocity
 
 
 @wp.kernel

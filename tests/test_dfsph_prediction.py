@@ -58,29 +58,44 @@ def _own_density(x, lower, upper, h) -> float:
     )
 
 
-def predicted_sources(x, v, volume, dt, h, lower, upper, margin, realised=True) -> np.ndarray:
-    """max(θ*_i − 1, 0), float64: θ_i from the positions and images, the linear change
-    Δt Σ_j V_j (ṽ_i − R_m ṽ_j)·∇W(x_i − x_j^m) over the other particles and their images across
-    i's near walls, and the own images summed exactly at x*_i = clip(x_i + Δt v_i) (the box inset
-    by ``margin``); ṽ = (clip(x + Δt v) − x)/Δt where ``realised``, else v."""
-    lo, hi = lower + margin, upper - margin
-    moved = np.clip(x + dt * v, lo, hi)
+def prediction_terms(x, v, volume, dt, h, lower, upper, margin, realised=True):
+    """(θ_i + Δt Dθ_i/Dt + own − 1, images) per particle, float64: θ_i from the positions and
+    images; the linear change Δt Σ_j V_j (ṽ_i − R_m ṽ_j)·∇W(x_i − x_j^m) over the other particles
+    and their images across i's near walls; ``own`` its own images summed exactly at
+    x*_i = clip(x_i + Δt v_i) (the box inset by ``margin``) less those at x_i; ``images`` what the
+    other particles' images add beyond their linear terms, summed at x* (across the walls within
+    h of x*_i, on the planes of x_i) less at x. ṽ = (clip(x + Δt v) − x)/Δt where ``realised``, else v."""
+    moved = np.clip(x + dt * v, lower + margin, upper - margin)
     vt = (moved - x) / dt if realised else v
-    out = np.zeros(len(x))
+    nxt = x + dt * vt
+    base, extra = np.zeros(len(x)), np.zeros(len(x))
     for i in range(len(x)):
         near, planes = _walls(x[i], lower, upper, h)
+        near_next, _ = _walls(nxt[i], lower, upper, h)  # reflected across the planes of x_i
         theta = volume[i] * (float(ref.w_cubic(0.0, h)) + _own_density(x[i], lower, upper, h))
         rate = 0.0
         for j in range(len(x)):
             if j == i or np.linalg.norm(x[i] - x[j]) >= h:
                 continue
-            for _, image, flip in _images(x[j], near, planes):
+            for m, image, flip in _images(x[j], near, planes):
                 r = x[i] - image
-                theta += volume[j] * float(ref.w_cubic(np.linalg.norm(r), h))
-                rate += volume[j] * float(np.dot(vt[i] - flip * vt[j], ref.grad_w_cubic(r, h)))
+                w = volume[j] * float(ref.w_cubic(np.linalg.norm(r), h))
+                slope = volume[j] * float(np.dot(vt[i] - flip * vt[j], ref.grad_w_cubic(r, h)))
+                theta, rate = theta + w, rate + slope
+                if m:
+                    extra[i] -= w + dt * slope
+            for m, image, _ in _images(nxt[j], near_next, planes):
+                if m:
+                    extra[i] += volume[j] * float(ref.w_cubic(np.linalg.norm(nxt[i] - image), h))
         own = volume[i] * (_own_density(moved[i], lower, upper, h) - _own_density(x[i], lower, upper, h))
-        out[i] = max(theta + dt * rate + own - 1.0, 0.0)
-    return out
+        base[i] = theta + dt * rate + own - 1.0
+    return base, extra
+
+
+def predicted_sources(*args, realised=True, images=True) -> np.ndarray:
+    """max(θ*_i − 1, 0) of :func:`prediction_terms`, the neighbours' images exact or linear."""
+    base, extra = prediction_terms(*args, realised=realised)
+    return np.maximum(base + (extra if images else 0.0), 0.0)
 
 
 def _corner_cluster(rng) -> ParticleSet:
@@ -100,14 +115,39 @@ def _corner_cluster(rng) -> ParticleSet:
     return ParticleSet(x, v, mass, np.full(len(x), FLUID))
 
 
-@pytest.mark.parametrize("lists", [None, 0])
-def test_density_prediction_at_walls_matches_float64_with_realised_motion(device, lists):
-    """One density prediction (listed pair coefficients, or the grid search with ``lists`` = 0)
-    of a compressed cluster in a corner, particles on the inset planes moving into the walls:
-    every source equals :func:`predicted_sources` with the realised velocities, and differs from
-    the same with the raw velocities by far more than the tolerance (the test can fail)."""
+def _predict(ws, dt):
+    """One density prediction of every slot (the residual summed); its sources, slot order."""
     from warp_erosion.kernels import dfsph as k_dfsph
     from warp_erosion.kernels import dfsph_iterate as k_iterate
+    from warp_erosion.kernels import dfsph_step as k_step
+    from warp_erosion.passes.dfsph import _solve
+
+    solve, packed, n = _solve(ws), ws.packed, ws.particle_count
+    # v* = v + Δt·0: the pass's kernel before the first prediction, which fills Solve.realised
+    realise = k_step.predict_velocity_kernel(ws.features.walls, realise=True)
+    zero = wp.zeros(n, dtype=wp.vec3, device=ws.device)
+    wp.launch(realise, n, [ws.model, ws.grid, packed, dt, zero, solve], device=ws.device)
+    block = 128 if ws.device.is_cuda else 1
+    wp.launch_tiled(
+        k_iterate.predict_kernel(ws.features.walls, k_dfsph.DENSITY),
+        dim=[(n + block - 1) // block],
+        inputs=[ws.model, ws.grid, packed, dt, solve, 1],
+        block_dim=block,
+        device=ws.device,
+    )
+    factor = solve.factor.numpy()[:n].astype(np.float64)
+    assert np.all(factor > 0.0)
+    return packed.terms.numpy()[:n, 0].astype(np.float64) * dt * dt / (solve.relaxation * factor)
+
+
+@pytest.mark.parametrize("lists", [None, 0])
+def test_density_prediction_at_walls_matches_float64_with_realised_motion(device, lists):
+    """The density solve's first prediction (listed pair coefficients, or the grid search with
+    ``lists`` = 0) of a compressed cluster in a corner, particles on the inset planes moving into
+    the walls: every source equals :func:`predicted_sources` (realised velocities, every image
+    summed where the position update puts it), and differs by far more than the tolerance from
+    the same with the raw velocities or with the neighbours' images linear (the test can fail).
+    A later iteration (the solve's prediction counter > 0) holds the images' part of the first."""
     from warp_erosion.passes.dfsph import WALL_MARGIN, _solve
 
     rng = np.random.default_rng(18)
@@ -121,18 +161,7 @@ def test_density_prediction_at_walls_matches_float64_with_realised_motion(device
     motion = packed.motion.numpy().copy()
     motion[:, :3] = velocities[order]  # slot order
     packed.motion.assign(motion)
-    block = 128 if ws.device.is_cuda else 1
-    wp.launch_tiled(
-        k_iterate.predict_kernel(ws.features.walls, k_dfsph.DENSITY),
-        dim=[(n + block - 1) // block],
-        inputs=[ws.model, ws.grid, packed, dt, solve, 1],
-        block_dim=block,
-        device=device,
-    )
-    factor = solve.factor.numpy()[:n].astype(np.float64)
-    kappa = packed.terms.numpy()[:n, 0].astype(np.float64)
-    assert np.all(factor > 0.0)
-    source = kappa * dt * dt / (solve.relaxation * factor)
+    source = _predict(ws, dt)
 
     x = packed.points.numpy()[:n, :3].astype(np.float64)
     v = motion[:n, :3].astype(np.float64)
@@ -141,13 +170,23 @@ def test_density_prediction_at_walls_matches_float64_with_realised_motion(device
     lower, upper = np.full(3, -1.0), np.full(3, 1.0)
     args = (x, v, volume, dt, h, lower, upper, WALL_MARGIN * SPACING)
     expected = predicted_sources(*args)
-    raw = predicted_sources(*args, realised=False)
     assert np.count_nonzero(expected > 0.0) > n // 2
-    np.testing.assert_allclose(source, expected, rtol=1e-4, atol=2e-5)
-    assert np.abs(raw - expected).max() > 100 * 2e-5
-    # the stopped particles themselves and their neighbours read the difference
-    stopped = np.any(np.clip(x + dt * v, lower + 0.0125, upper - 0.0125) != x + dt * v, axis=1)
+    tolerance = dict(rtol=1e-4, atol=2e-5)
+    np.testing.assert_allclose(source, expected, **tolerance)
+    for other in (predicted_sources(*args, realised=False), predicted_sources(*args, images=False)):
+        assert np.abs(other - expected).max() > 100 * 2e-5
+    stopped = np.any(np.clip(x + dt * v, -1.0 + 0.0125, 1.0 - 0.0125) != x + dt * v, axis=1)
     assert 0 < np.count_nonzero(stopped) < n
+
+    # a later iteration: new velocities, the images' part held from the first prediction
+    _, held = prediction_terms(*args)
+    v2 = v + rng.normal(scale=0.5, size=v.shape)
+    motion[:n, :3] = v2
+    packed.motion.assign(motion)
+    solve.predictions.assign(np.array([1, 0], dtype=np.int32))
+    base, fresh = prediction_terms(x, v2, *args[2:])
+    assert np.abs(fresh - held).max() > 100 * 2e-5
+    np.testing.assert_allclose(_predict(ws, dt), np.maximum(base + held, 0.0), **tolerance)
 
 
 def test_realised_velocity_is_the_displacement_to_the_inset_plane():
@@ -206,5 +245,5 @@ def test_plan_names_the_realised_motion_only_with_walls(device):
         sim = Simulation(Scene(load_scene_config(data), device=device), device)
         steps = {p.name: p for p in sim.plan() if p.stage == "step"}
         reasons.append(steps["dfsph_pressure"].reason)
-    assert "position update realises" in reasons[0]
+    assert "position update realises" in reasons[0] and "neighbours' wall images" in reasons[0]
     assert "realises" not in reasons[1] and "constant-density solve" in reasons[1]

@@ -60,7 +60,16 @@ surface tension and the 20 m/s impact end stable (energy gain ≤ 0.53%) instead
 
 REALISED_MOTION = True
 """The density solve predicts with the velocities the position update realises: a particle that
-the wall projection stops on the inset plane moves only to it (kernels/dfsph_wall.py)."""
+the wall projection stops on the inset plane moves only to it (kernels/dfsph_wall.py). Measured
+(CPU, issue 18; docs/accuracy.md): the four dam-break rows' max compression 1.24 / 0.86 / 1.17 /
+0.93% → 0.83 / 0.79 / 0.83 / 0.71%, the CPU time +3% (0.02 m, cfl 0.4)."""
+
+EXACT_IMAGES = True
+"""The density solve sums the wall images of a particle's neighbours where the next position
+update puts both, as it does its own images (kernels/dfsph_wall.neighbour_image_term), once per
+solve. Measured (CPU, issue 18; docs/accuracy.md): the stability study's small dam break 1.15% →
+0.66% max compression, water viscosity 1.20% → 0.75%, surface tension 1.22% → 0.57%; the CPU
+time of the 0.02 m dam break +7% more."""
 
 
 def lattice_sums(spacing: float, h: float) -> tuple[float, float, int]:
@@ -177,6 +186,8 @@ def _solve(ws) -> k_dfsph.Solve:
         s.previous_kappa_sum = ws.scratch_array("dfsph.previous_kappa_sum", n, float)
         s.chebyshev = ws.scratch_array("dfsph.chebyshev", 1, float)
         s.chebyshev_radius = CHEBYSHEV_RADIUS
+        s.image_correction = ws.scratch_array("dfsph.image_correction", n, float)
+        s.realised = ws.scratch_array("dfsph.realised", n, wp.vec3)
         ws.scratch["dfsph.solve"] = s
     return ws.scratch["dfsph.solve"]
 
@@ -236,20 +247,24 @@ def _run_solve(
     pass having left it), then Jacobi iterations (update, predict, check) while the device says so."""
     s, n, dev = _solve(ws), ws.particle_count, ws.device
     walls, periodic = ws.features.walls, ws.features.periodic
-    update = k_iterate.update_kernel(walls, periodic)
-    predict = k_iterate.predict_kernel(walls, mode, periodic, REALISED_MOTION)
+    realise = mode == k_dfsph.DENSITY and REALISED_MOTION
+    update = k_iterate.update_kernel(walls, periodic, realise)
+    predict = k_iterate.predict_kernel(walls, mode, periodic, REALISED_MOTION, EXACT_IMAGES)
     check = k_step.check_kernel(mode)
     block = SOLVE_BLOCK if ws.cuda_variants else 1
     blocks = (n + block - 1) // block
     common = [ws.model, ws.grid, ws.packed, ws.dt, s]
 
+    def prediction(accumulate: int) -> None:
+        wp.launch_tiled(predict, dim=[blocks], inputs=[*common, accumulate], block_dim=block, device=dev)
+
     def iterate() -> None:
         wp.launch(update, n, common, device=dev)
-        wp.launch_tiled(predict, dim=[blocks], inputs=[*common, 1], block_dim=block, device=dev)
+        prediction(1)
         wp.launch(check, 1, [s, tolerance, cap], device=dev)
 
     if not sourced:
-        wp.launch_tiled(predict, dim=[blocks], inputs=[*common, 0], block_dim=block, device=dev)
+        prediction(0)
     omega = k_dfsph.WARM_START[mode]
     wp.launch(k_step.warm_start, n, [ws.grid, ws.packed, previous, omega * scale, s], device=dev)
     iterate()  # the warm start applied, and its residual
@@ -301,8 +316,13 @@ def _pressure(ws) -> None:
     fl, s, n, dev = ws.config.fluid, _solve(ws), ws.particle_count, ws.device
     rho0 = float(fl.rest_density)
     with ws.counted("dfsph_pressure"):
+        f = ws.features
+        predict_velocity = k_step.predict_velocity_kernel(f.walls, f.periodic, REALISED_MOTION)
         wp.launch(
-            k_step.predict_velocity, n, [ws.grid, ws.packed, ws.dt, ws.state.accelerations_new], device=dev
+            predict_velocity,
+            n,
+            [ws.model, ws.grid, ws.packed, ws.dt, ws.state.accelerations_new, s],
+            device=dev,
         )
         _run_solve(
             ws,
@@ -388,9 +408,10 @@ def _realised(sim) -> str:
     """The plan's note on the walls in the density prediction (kernels/dfsph_wall.py)."""
     if sim.features.walls == "none" or not REALISED_MOTION:
         return ""
+    images = "its own and its neighbours' wall images" if EXACT_IMAGES else "its own wall images"
     return (
         "; ρ* predicted with the velocities the position update realises (a particle the wall "
-        "projection stops moves only to the inset plane) and the own wall images summed where it goes"
+        f"projection stops moves only to the inset plane), {images} summed where they go"
     )
 
 
@@ -470,8 +491,9 @@ DFSPH_PRESSURE = PassSpec(
             f"constant-density solve on v* = v + a Δt: Chebyshev-weighted Jacobi "
             f"(ω_J = {jacobi_relaxation(sim.config.fluid.smoothing_ratio):.3g}, ρ = {CHEBYSHEV_RADIUS:g}) "
             f"until mean (ρ*/ρ0 - 1)+ ≤ "
-            f"{sim.config.fluid.density_error:g} (≤ {sim.config.fluid.max_density_iterations} "
-            f"iterations), warm-started; p = ρ0 κ"
+            f"{sim.config.fluid.density_error:g} and its largest ≤ "
+            f"{float(k_dfsph.MAX_ERROR_FACTOR) * sim.config.fluid.density_error:g} "
+            f"(≤ {sim.config.fluid.max_density_iterations} iterations), warm-started; p = ρ0 κ"
         )
         + _realised(sim)
         + _last(sim)
