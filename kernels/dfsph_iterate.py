@@ -134,7 +134,11 @@ def predict_kernel(
     start, which only its sign is read of). ``periodic``: as :func:`density_factor_kernel`'s.
     ``realised`` (the density solve with walls): Dθ_i/Dt from the velocities the position update
     realises, v_i and every fluid v_j replaced by (P(x + Δt v) − x)/Δt, P its wall projection
-    (kernels/dfsph_wall.py)."""
+    (kernels/dfsph_wall.py); the listed neighbours' are read from ``solve.realised``, which the
+    kernel that last set the velocities keeps (dfsph_step.predict_velocity_kernel, :func:`update_kernel`
+    with ``realise``). ``images`` (with ``realised``, no periodic axis): the neighbours' wall images
+    summed exactly (:func:`~.dfsph_wall.neighbour_image_term`), at the solve's first prediction,
+    held in ``solve.image_correction`` for its later ones."""
     with_walls, floor_only_flag = wall_mode(walls)
     floor_only = 1 if floor_only_flag else 0
     walled = walled_axes(periodic)

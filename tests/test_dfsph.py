@@ -606,6 +606,12 @@ def test_density_solve_predicts_own_wall_images_where_the_particle_goes(device, 
     ws, dt, h = sim.workspace, 0.002, sim.smoothing_length
     solve, v = _solve(ws), np.array(velocity, float)
     ws.packed.motion.assign(np.array([[*v, FLUID]], dtype=np.float32))
+    # v* = v + Δt·0 as the pass runs it first: it keeps the realised velocities the prediction reads
+    from warp_erosion.kernels import dfsph_step as k_step
+
+    zero = wp.zeros(1, dtype=wp.vec3, device=device)
+    realise = k_step.predict_velocity_kernel(ws.features.walls, realise=True)
+    wp.launch(realise, 1, [ws.model, ws.grid, ws.packed, dt, zero, solve], device=device)
     wp.launch_tiled(
         k_iterate.predict_kernel(ws.features.walls, k_dfsph.DENSITY),
         dim=[1],

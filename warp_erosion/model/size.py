@@ -98,7 +98,7 @@ def option_bytes_per_particle(config: SceneConfig) -> int:
     normal and depth for the no-slip friction (a vec4), and the
     conditional scratch fields (``Field.needed_for``): the XSPH velocity (a vec3, XSPH > 0) and
     a' kept apart from a (a vec3, with surface tension or the DFSPH solver); and the DFSPH
-    solve's own arrays, 1,008 B at h = 2 spacings, most of it its per-pair coefficients."""
+    solve's own arrays, 1,024 B at h = 2 spacings, most of it its per-pair coefficients."""
     fluid = config.fluid
     extra = 36 if fluid.gradient_correction != "none" else 0
     if fluid.surface_tension > 0.0 and fluid.surface_tension_model == "akinci2013":
@@ -113,9 +113,10 @@ def option_bytes_per_particle(config: SceneConfig) -> int:
         from ..passes.workspace import default_list_capacity
 
         # α, θ, Σκ, support, ∇ and the carried κ of the solve, the Chebyshev step's v and Σκ
-        # before the last update; two vec3 pair coefficients for each list entry (G_e, H_e:
-        # passes/dfsph.py)
-        extra += 48 + 24 * default_list_capacity(fluid.smoothing_ratio)
+        # before the last update, the realised velocity and the neighbours' image correction of
+        # the density prediction (kernels/dfsph_wall.py); two vec3 pair coefficients for each
+        # list entry (G_e, H_e: passes/dfsph.py)
+        extra += 64 + 24 * default_list_capacity(fluid.smoothing_ratio)
     return extra
 
 
