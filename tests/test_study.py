@@ -77,11 +77,21 @@ def test_report_keeps_the_other_devices_section(tmp_path):
     study.write_report(path, "# Title\n", "## CPU\ncpu table\n", "cpu")
     study.write_report(path, "# Title\n", "## CUDA\ncuda table\n", "cuda")
     path.write_text(path.read_text() + "\n## Notes\nmeasured by hand\n")
+    text = path.read_text().replace("<!-- study:cpu:end -->\n", "<!-- study:cpu:end -->\n\nA note between.\n")
+    path.write_text(text)
     study.write_report(path, "# New title\n", "## CPU\nnew cpu table\n", "cpu")
     text = path.read_text()
     assert text.startswith("# New title")
     assert "new cpu table" in text and "cuda table" in text and "\ncpu table" not in text
     assert text.endswith("## Notes\nmeasured by hand\n")  # notes after the sections are kept
+    # and so are notes between them, where they stood: the next run rewrites only its section
+    assert text.index("new cpu table") < text.index("A note between.") < text.index("cuda table")
+    study.write_report(path, "# New title\n", "## CPU\nnew cpu table\n", "cpu")
+    assert path.read_text() == text
+    study.write_report(path, "# New title\n", "## Analytic\nrows\n", "analytic_cpu")
+    again = path.read_text()
+    assert again.count("<!-- study:analytic_cpu:begin -->") == 1 and again.endswith("measured by hand\n")
+    assert again.index("cuda table") < again.index("## Analytic") < again.index("## Notes")
 
 
 def test_martin_moyce_reference_has_both_series(monkeypatch):

@@ -67,8 +67,9 @@ def plot_accuracy(results: dict[str, list[dict]], path: Path, title: str) -> boo
         else:
             spacings = sorted({r["spacing"] for r in results[case]}, reverse=True)
             colours = {sp: plt.cm.viridis(i / max(1, len(spacings) - 1)) for i, sp in enumerate(spacings)}
+            markers = {"tait": "o", "ideal_gas": "s"}  # WCSPH by its EOS; DFSPH has none
             for r in rows:
-                marker = "o" if r["eos"] == "tait" else "s"
+                marker = "^" if r.get("solver") == "dfsph" else markers.get(r["eos"], "s")
                 ax.scatter(r["wall_s"], r[key], color=colours[r["spacing"]], marker=marker, s=36, zorder=3)
                 ax.annotate(
                     f"{r['cfl']:g}",
@@ -81,6 +82,8 @@ def plot_accuracy(results: dict[str, list[dict]], path: Path, title: str) -> boo
                 ax.scatter([], [], color=colours[sp], marker="o", label=f"spacing {sp:.3g} m")
             ax.scatter([], [], facecolors="none", edgecolors="k", marker="o", label="tait (labels: cfl)")
             ax.scatter([], [], facecolors="none", edgecolors="k", marker="s", label="ideal_gas, k = c²")
+            if any(r.get("solver") == "dfsph" for r in rows):
+                ax.scatter([], [], facecolors="none", edgecolors="k", marker="^", label="DFSPH")
         front = sorted((r["wall_s"], r[key]) for r in rows if r.get(flag))
         if front:
             fx, fy = zip(*front, strict=True)

@@ -535,24 +535,21 @@ _SECTION = "<!-- study:{label}:{edge} -->"
 
 
 def write_report(path: Path, intro: str, section: str, label: str) -> None:
-    """Write ``intro`` then one section per device into ``path``, replacing this device's
-    section and keeping the others found in the file, and any hand-written notes that follow
-    the last section (measurements recorded outside the study, kept as they are)."""
-    sections: dict[str, str] = {}
-    notes = ""
-    if path.is_file():
-        text = path.read_text(encoding="utf-8")
-        last_end = 0
-        for m in re.finditer(r"<!-- study:(\w+):begin -->\n(.*?)<!-- study:\1:end -->", text, re.S):
-            sections[m.group(1)] = m.group(2)
-            last_end = m.end()
-        notes = text[last_end:].strip() if last_end else ""
-    sections[label] = section.rstrip() + "\n"
-    body = [intro.rstrip() + "\n"]
-    for name in sorted(sections):
-        b, e = _SECTION.format(label=name, edge="begin"), _SECTION.format(label=name, edge="end")
-        body.append(f"{b}\n{sections[name]}{e}\n")
-    if notes:
-        body.append(notes + "\n")
+    """Write ``intro`` and this device's ``section`` into ``path``: the section replaced where it
+    stands, or added after the last one, and everything after the intro kept as it is: the other
+    devices' sections and the hand-written notes between and after them (measurements recorded
+    outside the study). The intro is whatever precedes the first section."""
+    begin, end = (_SECTION.format(label=label, edge=edge) for edge in ("begin", "end"))
+    block = f"{begin}\n{section.rstrip()}\n{end}\n"
+    text = path.read_text(encoding="utf-8") if path.is_file() else ""
+    first = text.find("<!-- study:")
+    rest = text[first:] if first >= 0 else ""
+    mine = re.search(re.escape(begin) + r"\n.*?" + re.escape(end) + r"\n?", rest, re.S)
+    if mine:
+        rest = rest[: mine.start()] + block + rest[mine.end() :]
+    else:
+        ends = list(re.finditer(r"<!-- study:\w+:end -->\n?", rest))
+        at = ends[-1].end() if ends else 0
+        rest = rest[:at] + ("\n" if at else "") + block + rest[at:]
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(body), encoding="utf-8")
+    path.write_text(intro.rstrip() + "\n\n" + rest.rstrip("\n") + "\n", encoding="utf-8")
