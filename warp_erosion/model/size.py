@@ -128,7 +128,7 @@ def solver_bytes_per_particle(smoothing_ratio: float, list_capacity: int | None 
     it), the neighbour grid's per-particle arrays, and the
     packed scratch of :class:`~warp_erosion.kernels.model.Packed` with its neighbour lists
     (``list_capacity`` int32 entries a particle, default ``default_list_capacity``;
-    ``surface``, 16 B, only with ``solids``, as the workspace allocates it). 292 B at h = 2
+    ``surface``, 16 B, only with ``solids``, as the workspace allocates it). 280 B at h = 2
     spacings with lists, 120 B without (docs/performance.md)."""
     from ..kernels.fields import FIELDS
     from ..kernels.model import Packed
