@@ -64,9 +64,12 @@ def _grid_bytes_per_particle() -> int:
     of one cell on the CPU (so the count follows :class:`NeighbourGrid` as it is; the views of
     one buffer count once, :func:`distinct_bytes`)."""
     n = 64
-    small, large = (NeighbourGrid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 2.0, m, "cpu") for m in (n, 2 * n))
-    held = (distinct_bytes(a for a in vars(g).values() if isinstance(a, wp.array)) for g in (large, small))
-    return (next(held) - next(held)) // n
+
+    def held(count: int) -> int:
+        grid = NeighbourGrid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 2.0, count, "cpu")
+        return distinct_bytes(a for a in vars(grid).values() if isinstance(a, wp.array))
+
+    return (held(2 * n) - held(n)) // n
 
 
 def distinct_bytes(arrays) -> int:
